@@ -86,3 +86,19 @@ def test_contact_torque_excludes_friction_and_limit_rows(pressed):
     assert frictional.any()
     print("contact-only", tau_ext, "\nall constraint rows", -all_constraints)
     assert np.abs(non_contact).max() > 0.1  # joint friction is there, and left out
+
+
+def test_contact_rows_are_the_tail_of_the_constraint_rows(pressed):
+    """ContactTorque relies on MuJoCo ordering rows equality, friction, limit, contact."""
+    platform, _ = pressed
+    m, d = platform.model, platform.data
+    mujoco.mj_forward(m, d)
+    first_contact = d.ne + d.nf + d.nl
+    contact_types = {
+        int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS),
+        int(mujoco.mjtConstraint.mjCNSTR_CONTACT_PYRAMIDAL),
+        int(mujoco.mjtConstraint.mjCNSTR_CONTACT_ELLIPTIC),
+    }
+    assert d.nefc > first_contact > 0
+    assert {int(t) for t in d.efc_type[first_contact : d.nefc]} <= contact_types
+    assert not {int(t) for t in d.efc_type[:first_contact]} & contact_types

@@ -8,12 +8,14 @@ through :meth:`SimLeaderPair.set_hand_torque`, never through the servos.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
+from teleguide._indexing import fast_index
 from teleguide.robot.coupling import JointCoupling
 from teleguide.sim.scene import (
     SIDES,
@@ -29,20 +31,7 @@ from teleguide.teleop.interfaces import Robot, Teleoperator, check_keys
 from teleguide.teleop.methods import ForceFeedbackConfig, make_method
 from teleguide.teleop.session import Session, SessionConfig
 
-# Contact rows are the last constraint types in MuJoCo's enum (frictionless, pyramidal,
-# elliptic); every row type below them is equality, friction or limit.
-_FIRST_CONTACT_TYPE = int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)
-if max(int(c) for c in mujoco.mjtConstraint.__members__.values()) - 2 != _FIRST_CONTACT_TYPE:
-    raise RuntimeError("unexpected MuJoCo constraint enum; contact rows cannot be told apart")
 MAX_HAND_TORQUE = 10.0  # Nm; a human wrist and arm on a light leader, never more
-
-
-def _fast_index(idx: np.ndarray) -> slice | np.ndarray:
-    """A slice when the indices are contiguous (a view, no copy per servo tick)."""
-    idx = np.asarray(idx)
-    if idx.size and np.all(np.diff(idx) == 1):
-        return slice(int(idx[0]), int(idx[-1]) + 1)
-    return idx
 
 
 def _ids(model: mujoco.MjModel, kind: mujoco.mjtObj, names: list[str] | tuple[str, ...]):
@@ -81,9 +70,11 @@ class ContactTorque:
         if self._force.size < nefc:
             self._force = np.zeros(max(nefc, 2 * self._force.size, 64))
         force = self._force[:nefc]
-        np.copyto(force, data.efc_force)
-        force[data.efc_type < _FIRST_CONTACT_TYPE] = 0.0
-        if nefc:
+        # MuJoCo orders rows equality, friction, limit, then contacts.
+        first_contact = data.ne + data.nf + data.nl
+        force[:first_contact] = 0.0
+        force[first_contact:] = data.efc_force[first_contact:]
+        if nefc > first_contact:
             mujoco.mj_mulJacTVec(self.model, data, self.qfrc, force)
         else:
             self.qfrc[:] = 0.0
@@ -202,31 +193,42 @@ class SimFollowerPair(Robot):
         self.p = platform
         m = platform.model
         self._features = self.action_features
-        self._obs = {k: np.zeros(s) for k, s in self.observation_features.items()}
         self._sent = {k: np.zeros(s) for k, s in self._features.items()}
-        self._q = {s: _fast_index(platform.qadr(m, platform.arm_joints[s])) for s in SIDES}
-        self._dq = {s: _fast_index(platform.dadr(m, platform.arm_joints[s])) for s in SIDES}
-        self._fq = {s: platform.qadr(m, platform.fingers[s]) for s in SIDES}
-        self._servo = {s: _fast_index(platform.arm_servos[s]) for s in SIDES}
-        self._damper = {s: _fast_index(platform.arm_dampers[s]) for s in SIDES}
+        # Both arms read with one gather per quantity into (side, joint) buffers; the
+        # observation's per-side entries are views of their rows.
+        self._qidx = np.stack([platform.qadr(m, platform.arm_joints[s]) for s in SIDES])
+        self._didx = np.stack([platform.dadr(m, platform.arm_joints[s]) for s in SIDES])
+        self._fidx = np.stack([platform.qadr(m, platform.fingers[s]) for s in SIDES])
+        self._half_per_stroke = np.array([[0.5 / platform.finger_stroke[s]] for s in SIDES])
+        self._pos, self._vel, self._tau = (np.zeros(self._qidx.shape) for _ in range(3))
+        self._fingers, self._grip = np.zeros(self._fidx.shape), np.zeros((len(SIDES), 1))
+        self._obs = {}
+        for i, s in enumerate(SIDES):
+            self._obs[f"{s}_joint.pos"] = self._pos[i]
+            self._obs[f"{s}_joint.vel"] = self._vel[i]
+            self._obs[f"{s}_joint.tau_ext"] = self._tau[i]
+            self._obs[f"{s}_gripper.pos"] = self._grip[i]
+        self._servo = {s: fast_index(platform.arm_servos[s]) for s in SIDES}
+        self._damper = {s: fast_index(platform.arm_dampers[s]) for s in SIDES}
         self._keys = {
             s: {k: f"{s}_{k}" for k in ("joint.pos", "joint.vel", "joint.tau_ext", "gripper.pos")}
             for s in SIDES
         }
         self._vmax = {s: m.actuator_ctrlrange[platform.arm_servos[s], 1].copy() for s in SIDES}
+        self._vmin = {s: -v for s, v in self._vmax.items()}
         self.rejected_commands = 0  # count of non-finite command entries replaced by a stop
 
     def get_observation(self) -> dict[str, np.ndarray]:
         """See :meth:`Robot.get_observation`."""
-        d, p, obs = self.p.data, self.p, self._obs
-        for s in SIDES:
-            k = self._keys[s]
-            obs[k["joint.pos"]][:] = d.qpos[self._q[s]]
-            obs[k["joint.vel"]][:] = d.qvel[self._dq[s]]
-            np.negative(p.contact.qfrc[self._dq[s]], out=obs[k["joint.tau_ext"]])
-            fa, fb = self._fq[s]
-            obs[k["gripper.pos"]][0] = 0.5 * (d.qpos[fa] + d.qpos[fb]) / p.finger_stroke[s]
-        return obs
+        d = self.p.data
+        d.qpos.take(self._qidx, out=self._pos)
+        d.qvel.take(self._didx, out=self._vel)
+        self.p.contact.qfrc.take(self._didx, out=self._tau)
+        np.negative(self._tau, out=self._tau)
+        d.qpos.take(self._fidx, out=self._fingers)
+        np.add(self._fingers[:, :1], self._fingers[:, 1:], out=self._grip)
+        self._grip *= self._half_per_stroke  # mean of the two fingers over the stroke
+        return self._obs
 
     def send_action(self, action: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """See :meth:`Robot.send_action`. Velocities clamp to the servo limit."""
@@ -236,18 +238,21 @@ class SimFollowerPair(Robot):
             vel = action.get(self._keys[s]["joint.vel"])
             if vel is not None:
                 vel = np.asarray(vel, dtype=float)
-                if not np.isfinite(vel).all():
+                if not math.isfinite(vel @ vel):  # cheaper than isfinite().all() per tick
                     bad = ~np.isfinite(vel)
                     self.rejected_commands += int(bad.sum())
                     vel = np.where(bad, 0.0, vel)
                 sent = self._sent[self._keys[s]["joint.vel"]]
                 np.minimum(vel, self._vmax[s], out=sent)
-                np.maximum(sent, -self._vmax[s], out=sent)
+                np.maximum(sent, self._vmin[s], out=sent)
                 ctrl[self._servo[s]] = sent
                 ctrl[self._damper[s]] = sent
             grip = action.get(self._keys[s]["gripper.pos"])
             if grip is not None:
-                g = float(np.asarray(grip, dtype=float).reshape(-1)[0])
+                if isinstance(grip, np.ndarray) and grip.shape == (1,):
+                    g = float(grip[0])
+                else:
+                    g = float(np.asarray(grip, dtype=float).reshape(-1)[0])
                 if not np.isfinite(g):
                     self.rejected_commands += 1
                     g = self._sent[f"{s}_gripper.pos"][0]  # hold the last command
@@ -266,25 +271,38 @@ class SimLeaderPair(Teleoperator):
         self.p = platform
         lm = platform.leader_model
         self._feedback = self.feedback_features
-        self._act = {k: np.zeros(s) for k, s in self.action_features.items()}
-        self._q = {s: platform.qadr(lm, platform.leader_joints[s]) for s in SIDES}
-        self._dq = {s: platform.dadr(lm, platform.leader_joints[s]) for s in SIDES}
-        self._trig_q = {s: lm.jnt_qposadr[platform.trigger[s]] for s in SIDES}
+        self._qidx = np.stack([platform.qadr(lm, platform.leader_joints[s]) for s in SIDES])
+        self._didx = np.stack([platform.dadr(lm, platform.leader_joints[s]) for s in SIDES])
+        self._tidx = np.array([lm.jnt_qposadr[platform.trigger[s]] for s in SIDES])
+        self._travel = np.array([platform.trigger_travel[s] for s in SIDES])
+        self._pos, self._vel = np.zeros(self._qidx.shape), np.zeros(self._qidx.shape)
+        self._closure = np.zeros(len(SIDES))
+        self._act = {}
+        for i, s in enumerate(SIDES):
+            self._act[f"{s}_joint.pos"] = self._pos[i]
+            self._act[f"{s}_joint.vel"] = self._vel[i]
+            self._act[f"{s}_gripper.pos"] = self._closure[i : i + 1]
+        self._dq = {s: fast_index(platform.dadr(lm, platform.leader_joints[s])) for s in SIDES}
+        self._motor = {s: fast_index(platform.leader_motors[s]) for s in SIDES}
+        self._n = {s: len(platform.leader_joints[s]) for s in SIDES}
         self._trig_v = {s: lm.jnt_dofadr[platform.trigger[s]] for s in SIDES}
-        self.rendered = {s: np.zeros(len(self._q[s])) for s in SIDES}
+        self.rendered = {s: np.zeros(self._n[s]) for s in SIDES}
         self._tau_max = {
             s: lm.actuator_ctrlrange[platform.leader_motors[s], 1].copy() for s in SIDES
         }
+        self._tau_min = {s: -v for s, v in self._tau_max.items()}
+        self._hand = {s: np.zeros(self._n[s]) for s in SIDES}
         self.rejected_feedback = 0
 
     def get_action(self) -> dict[str, np.ndarray]:
         """See :meth:`Teleoperator.get_action`."""
         d = self.p.leader_data
-        for s in SIDES:
-            self._act[f"{s}_joint.pos"][:] = d.qpos[self._q[s]]
-            self._act[f"{s}_joint.vel"][:] = d.qvel[self._dq[s]]
-            closure = d.qpos[self._trig_q[s]] / self.p.trigger_travel[s]
-            self._act[f"{s}_gripper.pos"][0] = min(max(closure, 0.0), 1.0)
+        d.qpos.take(self._qidx, out=self._pos)
+        d.qvel.take(self._didx, out=self._vel)
+        d.qpos.take(self._tidx, out=self._closure)
+        self._closure /= self._travel
+        np.minimum(self._closure, 1.0, out=self._closure)
+        np.maximum(self._closure, 0.0, out=self._closure)
         return self._act
 
     def send_feedback(self, feedback: Mapping[str, np.ndarray]) -> None:
@@ -296,29 +314,28 @@ class SimLeaderPair(Teleoperator):
             if tau is None:
                 continue
             tau = np.asarray(tau, dtype=float)
-            bad = ~np.isfinite(tau)
-            if bad.any():
+            if not math.isfinite(tau @ tau):
+                bad = ~np.isfinite(tau)
                 self.rejected_feedback += int(bad.sum())
                 tau = np.where(bad, 0.0, tau)
             np.minimum(tau, self._tau_max[s], out=self.rendered[s])
-            np.maximum(self.rendered[s], -self._tau_max[s], out=self.rendered[s])
-            d.ctrl[self.p.leader_motors[s]] = self.rendered[s]
+            np.maximum(self.rendered[s], self._tau_min[s], out=self.rendered[s])
+            d.ctrl[self._motor[s]] = self.rendered[s]
 
     def set_hand_torque(self, side: str, joint_torque: np.ndarray, trigger_torque: float = 0.0):
         """The operator's hand on the leader: joint torques (Nm) and trigger squeeze."""
         if side not in SIDES:
             raise KeyError(f"unknown side {side!r}; expected one of {SIDES}")
         tau = np.asarray(joint_torque, dtype=float)
-        if tau.shape != (len(self._dq[side]),):
-            raise ValueError(
-                f"hand torque has shape {tau.shape}, expected ({len(self._dq[side])},)"
-            )
-        if not np.isfinite(tau).all():
+        if tau.shape != (self._n[side],):
+            raise ValueError(f"hand torque has shape {tau.shape}, expected ({self._n[side]},)")
+        if not math.isfinite(tau @ tau):
             tau = np.where(np.isfinite(tau), tau, 0.0)
+        hand = self._hand[side]
+        np.minimum(tau, MAX_HAND_TORQUE, out=hand)
+        np.maximum(hand, -MAX_HAND_TORQUE, out=hand)
         d = self.p.leader_data
-        d.qfrc_applied[self._dq[side]] = np.minimum(
-            np.maximum(tau, -MAX_HAND_TORQUE), MAX_HAND_TORQUE
-        )
+        d.qfrc_applied[self._dq[side]] = hand
         trig = float(trigger_torque) if np.isfinite(trigger_torque) else 0.0
         d.qfrc_applied[self._trig_v[side]] = min(max(trig, -1.0), 1.0)
 

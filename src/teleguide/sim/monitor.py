@@ -52,7 +52,8 @@ class Monitor:
     ) -> None:
         self.task, self.model, self.scene, self.limits = task, model, scene, limits
         self._joint_limit = np.asarray(limits.joint_torque)
-        self._filtered = {s: np.zeros(len(limits.joint_torque)) for s in SIDES}
+        self._filtered = np.zeros((len(SIDES), len(limits.joint_torque)))  # row per side
+        self._ratio = np.zeros_like(self._filtered)
         self._alpha: float | None = None
         self._t_last = 0.0
         # Body -> side of the arm it belongs to, for net contact force per arm.
@@ -96,15 +97,17 @@ class Monitor:
             self._alpha = 1.0 - np.exp(-(t - self._t_last) / max(self.limits.filter_s, 1e-9))
         self._t_last = t
         alpha = self._alpha or 1.0
-        for s in SIDES:
-            self._filtered[s] += alpha * (tau_ext[s] - self._filtered[s])
-        ratios = {s: np.abs(self._filtered[s]) / self._joint_limit for s in SIDES}
-        worst = max(float(r.max()) for r in ratios.values())
+        for k, s in enumerate(SIDES):
+            row = self._filtered[k]
+            row += alpha * (tau_ext[s] - row)
+        ratio = self._ratio
+        np.abs(self._filtered, out=ratio)
+        ratio /= self._joint_limit
+        worst = float(ratio.max())
         self.peak_torque = max(self.peak_torque, worst)
         if worst > 1.0:
-            side = max(SIDES, key=lambda s: ratios[s].max())
-            joint = int(np.argmax(ratios[side]))
-            detail = f"{side} joint{joint + 1}: {self._filtered[side][joint]:.1f} Nm"
+            k, joint = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+            detail = f"{SIDES[k]} joint{joint + 1}: {self._filtered[k, joint]:.1f} Nm"
             return self._end(False, "estop_torque", t, t, detail + self._contacts(data))
         if worst > 0.2:  # only then is the net force worth computing
             force = float(np.linalg.norm(self.net_contact_force(data), axis=1).max())

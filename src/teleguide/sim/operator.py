@@ -297,9 +297,11 @@ class ArmOperator:
             push = float(np.max(np.abs(self._last_torque)))
             alpha = min(1.0, (t - self._t_last) / max(self.p.haptic_reaction, 1e-3))
             self._felt += alpha * (push - self._felt)
-        target = self.intention(t, self._felt)
-        self._last_torque = self.p.stiffness * (target - q_l) - self.p.damping * dq_l
-        return self._last_torque, self.grip
+        torque = self.intention(t, self._felt) - q_l
+        torque *= self.p.stiffness
+        torque -= self.p.damping * dq_l
+        self._last_torque = torque
+        return torque, self.grip
 
     def intention(self, t: float, felt: float = 0.0) -> np.ndarray:
         """:meth:`update` at ``intent_period`` (100 Hz), interpolated linearly in between:

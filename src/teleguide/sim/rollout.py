@@ -126,6 +126,8 @@ def run_episode(
     teleop = session.teleop
     is_intent = isinstance(teleop, IntentTeleoperator)
     features: list[np.ndarray] = []
+    keys = [(s, f"{s}_joint.pos", f"{s}_joint.vel") for s in SIDES]
+    tau_keys = [(s, f"{s}_joint.tau_ext") for s in SIDES]
 
     def operator_hook(t, leader, follower):
         if tick["n"] % observe_every == 0:
@@ -134,8 +136,8 @@ def run_episode(
                 site = platform.data.site(f"{s}_tcp")
                 operators[s].observe(t, {**seen, f"{s}_tcp": site.xpos.copy()})
         tick["n"] += 1
-        for s in SIDES:
-            q_l, dq_l = leader[f"{s}_joint.pos"], leader[f"{s}_joint.vel"]
+        for s, pos, vel in keys:
+            q_l, dq_l = leader[pos], leader[vel]
             if is_intent:  # nothing to feel: no leader under the hand
                 if operators[s].q_int is None:
                     operators[s].start(q_l)
@@ -143,7 +145,7 @@ def run_episode(
             else:
                 tau, grip = operators[s].hand_torque(t, q_l, dq_l)
                 teleop.set_hand_torque(s, tau, TRIGGER_SQUEEZE * grip)
-        monitor.check_safety(t, _tau_ext(follower), platform.data)
+        monitor.check_safety(t, {s: follower[k] for s, k in tau_keys}, platform.data)
 
     def policy_hook(frame):
         features.append(task.features(platform.model, platform.data))
@@ -155,10 +157,6 @@ def run_episode(
     outcome = monitor.outcome or Outcome(False, "timeout", session.t, session.t)
     frames = _stack(session, features)
     return Episode(task.name, method, params.skill, seed, params, outcome, frames)
-
-
-def _tau_ext(follower) -> dict[str, np.ndarray]:
-    return {s: follower[f"{s}_joint.tau_ext"] for s in SIDES}
 
 
 def _session(platform: SimPlatform, method: str, vr: VRConfig, rng) -> Session:

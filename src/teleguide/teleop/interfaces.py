@@ -88,6 +88,6 @@ def check_keys(
     for key, value in given.items():
         if key not in expected:
             raise KeyError(f"unknown {what} key {key!r}; expected one of {sorted(expected)}")
-        shape = np.shape(value)
+        shape = value.shape if isinstance(value, np.ndarray) else np.shape(value)
         if shape != expected[key] and not (shape == () and expected[key] == (1,)):
             raise ValueError(f"{what} {key!r} has shape {shape}, expected {expected[key]}")

@@ -15,6 +15,13 @@ from teleguide.robot.coupling import JointCoupling
 from teleguide.teleop.gravity import GravityCompensation
 from teleguide.teleop.interfaces import SIDES
 
+# (side, leader position, leader velocity, follower tau_ext, leader effort) keys,
+# formatted once rather than every servo tick.
+_KEYS = tuple(
+    (s, f"{s}_joint.pos", f"{s}_joint.vel", f"{s}_joint.tau_ext", f"{s}_joint.effort")
+    for s in SIDES
+)
+
 
 class TeleopMethod:
     """Base: no rendered torque at all (a passive leader)."""
@@ -43,11 +50,11 @@ class Gello(TeleopMethod):
 
     def leader_torque(self, leader, follower, out) -> None:
         """Gravity compensation only."""
-        for side in SIDES:
-            self._q[side] = leader[f"{side}_joint.pos"]
+        for side, pos, _, _, _ in _KEYS:
+            self._q[side] = leader[pos]
         tau_g = self.gravity.update(self._q)
-        for side in SIDES:
-            out[f"{side}_joint.effort"][:] = tau_g[side]
+        for side, _, _, _, effort in _KEYS:
+            out[effort][:] = tau_g[side]
 
 
 @dataclass(frozen=True)
@@ -85,19 +92,24 @@ class Factr(Gello):
         hz = config.filter_hz
         self._alpha = 1.0 if hz <= 0 else 1.0 - np.exp(-2 * np.pi * hz * config.servo_dt)
         self.filtered = {side: np.zeros(7) for side in SIDES}
+        self._clipped = np.zeros(7)
+        self._shrunk = np.zeros(7)
 
     def leader_torque(self, leader, follower, out) -> None:
         """Gravity compensation minus the scaled, filtered, dead-banded external torque."""
         super().leader_torque(leader, follower, out)
-        db = self.config.deadband
-        for side in SIDES:
+        db, clipped, shrunk = self.config.deadband, self._clipped, self._shrunk
+        for side, _, vel, ext, effort_key in _KEYS:
             tau_ext = self.filtered[side]
-            tau_ext += self._alpha * (follower[f"{side}_joint.tau_ext"] - tau_ext)
-            shrunk = np.sign(tau_ext) * np.maximum(np.abs(tau_ext) - db, 0.0)
-            effort = out[f"{side}_joint.effort"]
-            effort -= self.config.k_ff * self.couplings[side].torque_to_leader(shrunk)
+            tau_ext += self._alpha * (follower[ext] - tau_ext)
+            # Dead-band as a soft threshold: tau - clip(tau, -db, db).
+            np.minimum(tau_ext, db, out=clipped)
+            np.maximum(clipped, -db, out=clipped)
+            np.subtract(tau_ext, clipped, out=shrunk)
             if shrunk.any():
-                effort -= self.config.contact_damping * leader[f"{side}_joint.vel"]
+                effort = out[effort_key]
+                effort -= self.config.k_ff * self.couplings[side].torque_to_leader(shrunk)
+                effort -= self.config.contact_damping * leader[vel]
 
 
 METHODS = ("passive", "gello", "factr")

@@ -61,6 +61,9 @@ def _copy(d: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {k: np.array(v, copy=True) for k, v in d.items()}
 
 
+# (side, position key, velocity key, gripper key), formatted once, not every tick.
+_KEYS = tuple((s, f"{s}_joint.pos", f"{s}_joint.vel", f"{s}_gripper.pos") for s in SIDES)
+
 ServoHook = Callable[[float, Mapping[str, np.ndarray], Mapping[str, np.ndarray]], None]
 PolicyHook = Callable[[Frame], bool | None]
 
@@ -85,6 +88,7 @@ class Session:
         self._torque = {k: np.zeros(s) for k, s in self.teleop.feedback_features.items()}
         self.t = 0.0
         self.ticks = 0
+        self._servo_per_policy = self.config.servo_per_policy
         self._q_cmd: dict[str, np.ndarray] = {}
 
     def follower_command(
@@ -92,16 +96,16 @@ class Session:
     ) -> dict[str, np.ndarray]:
         """Joint-velocity command that makes each follower track its leader through S."""
         k = self.config.tracking_gain
-        for side in SIDES:
+        for side, pos, vel, grip in _KEYS:
             S = self.couplings[side]
-            q_des = S.to_follower(leader[f"{side}_joint.pos"])
+            q_des = S.to_follower(leader[pos])
             if side not in self._q_cmd:  # first tick: start from where the follower is
-                self._q_cmd[side] = np.array(follower[f"{side}_joint.pos"], dtype=float)
-            v = self._command[f"{side}_joint.vel"]
+                self._q_cmd[side] = np.array(follower[pos], dtype=float)
+            v = self._command[vel]
             np.subtract(q_des, self._q_cmd[side], out=v)
             v *= k
-            v += S.velocity_to_follower(leader[f"{side}_joint.vel"])
-            self._command[f"{side}_gripper.pos"][:] = leader[f"{side}_gripper.pos"]
+            v += S.velocity_to_follower(leader[vel])
+            self._command[grip][:] = leader[grip]
         return self._command
 
     def tick(self) -> Frame | None:
@@ -113,15 +117,15 @@ class Session:
         command = self.follower_command(leader, follower)
         self.method.leader_torque(leader, follower, self._torque)
         frame = None
-        if self.ticks % self.config.servo_per_policy == 0:
+        if self.ticks % self._servo_per_policy == 0:
             frame = Frame(
                 self.t, _copy(leader), _copy(follower), _copy(command), _copy(self._torque)
             )
             self.frames.append(frame)
         sent = self.robot.send_action(command)
         dt = self.config.servo_dt
-        for side in SIDES:
-            self._q_cmd[side] += dt * sent[f"{side}_joint.vel"]
+        for side, _, vel, _ in _KEYS:
+            self._q_cmd[side] += dt * sent[vel]
         self.teleop.send_feedback(self._torque)
         self.advance()
         self.ticks += 1
