@@ -98,3 +98,25 @@ def test_unknown_method_is_a_clear_error():
 def test_policy_period_must_be_a_multiple_of_the_servo_period():
     with pytest.raises(ValueError, match="multiple"):
         SessionConfig(servo_dt=0.002, policy_dt=0.005)
+
+
+def test_frame_action_is_the_mean_command_over_its_period():
+    platform, session = make_sim_session("gello", session_config=SessionConfig(policy_dt=0.04))
+    issued = []
+    original = session.robot.send_action
+
+    def spy(action):
+        issued.append(action["left_joint.vel"].copy())
+        return original(action)
+
+    session.robot.send_action = spy
+    hand = platform.teleoperator()
+    session.servo_hooks.append(
+        lambda t, leader, follower: hand.set_hand_torque("left", np.full(7, 0.3 * np.sin(9 * t)))
+    )
+    frames = session.run(0.2)
+    per_period = session.config.servo_per_policy
+    for k, frame in enumerate(frames):
+        window = np.array(issued[k * per_period : (k + 1) * per_period])
+        np.testing.assert_allclose(frame.command["left_joint.vel"], window.mean(0), atol=1e-12)
+    assert np.abs(frames[2].command["left_joint.vel"]).max() > 1e-3  # it did move

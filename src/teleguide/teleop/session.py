@@ -3,7 +3,10 @@
 Every servo tick (2 ms by default) it reads the leaders and followers, maps leader
 to follower command through the coupling ``S``, renders the active method's leader
 torques, and advances the world. Every policy tick (40 ms by default) it records a
-frame and calls the policy hooks, which is where assistance plugs in. The servo path
+frame and calls the policy hooks, which is where assistance plugs in. A frame's action
+is the mean joint-velocity command over the policy period it starts (the follower
+increment over that period divided by its length), so that it is the action taken from
+the frame's state and carries no servo-rate tremor aliased to the policy rate. The servo path
 reuses preallocated buffers: nothing is allocated or logged there but the few small
 temporaries NumPy needs.
 """
@@ -48,7 +51,12 @@ class SessionConfig:
 
 @dataclass
 class Frame:
-    """What one policy tick saw and did (copies, safe to keep)."""
+    """What one policy tick saw and did (copies, safe to keep).
+
+    ``command`` holds the velocity commands averaged over the period this frame starts
+    (complete once the next frame is recorded or the run ends) and the gripper command
+    issued at this tick.
+    """
 
     t: float
     leader: dict[str, np.ndarray]
@@ -89,6 +97,9 @@ class Session:
         self.t = 0.0
         self.ticks = 0
         self._servo_per_policy = self.config.servo_per_policy
+        # Running sum of the velocity commands over the open policy period.
+        self._period_sum = {vel: np.zeros(7) for _, _, vel, _ in _KEYS}
+        self._period_ticks = 0
         self._q_cmd: dict[str, np.ndarray] = {}
 
     def follower_command(
@@ -118,10 +129,14 @@ class Session:
         self.method.leader_torque(leader, follower, self._torque)
         frame = None
         if self.ticks % self._servo_per_policy == 0:
+            self._close_period()
             frame = Frame(
                 self.t, _copy(leader), _copy(follower), _copy(command), _copy(self._torque)
             )
             self.frames.append(frame)
+        for vel, total in self._period_sum.items():
+            total += command[vel]
+        self._period_ticks += 1
         sent = self.robot.send_action(command)
         dt = self.config.servo_dt
         for side, _, vel, _ in _KEYS:
@@ -139,4 +154,15 @@ class Session:
             frame = self.tick()
             if frame is not None and any(hook(frame) for hook in self.policy_hooks):
                 break
+        self._close_period()
         return self.frames
+
+    def _close_period(self) -> None:
+        """Store the mean velocity command of the period the last frame opened."""
+        if self.frames and self._period_ticks:
+            command = self.frames[-1].command
+            for vel, total in self._period_sum.items():
+                np.divide(total, self._period_ticks, out=command[vel])
+        for total in self._period_sum.values():
+            total[:] = 0.0
+        self._period_ticks = 0
