@@ -1,9 +1,14 @@
-"""Shared test helpers."""
+"""Shared test helpers, and a small collected dataset for the data tests."""
 
 from __future__ import annotations
 
+import shutil
+
 import mujoco
 import numpy as np
+import pytest
+
+from teleguide.sim.collect import CollectConfig, collect
 
 
 def warnings_raised(data: mujoco.MjData) -> dict[str, int]:
@@ -18,3 +23,29 @@ def assert_finite_state(data: mujoco.MjData) -> None:
     for name in ("qpos", "qvel", "act", "qacc"):
         values = getattr(data, name)
         assert np.all(np.isfinite(values)), f"non-finite {name}"
+
+
+# peg_insert with intermediate operators, seeds 1-3: seed 1 knocks the peg over.
+COLLECTION = CollectConfig("peg_insert", operators="intermediate", episodes=3, seed=1)
+
+
+@pytest.fixture(scope="session")
+def collection() -> CollectConfig:
+    """The collection behind ``collected`` (its ``out`` is not used)."""
+    return COLLECTION
+
+
+@pytest.fixture(scope="session")
+def collected(tmp_path_factory):
+    """Path of a collected dataset; copy it before changing anything in it."""
+    root = tmp_path_factory.mktemp("collected") / "dataset"
+    collect(CollectConfig(**{**COLLECTION.__dict__, "out": root}), progress=False)
+    return root
+
+
+@pytest.fixture
+def dataset_copy(collected, tmp_path):
+    """A private copy of the collected dataset."""
+    root = tmp_path / "dataset"
+    shutil.copytree(collected, root)
+    return root

@@ -35,7 +35,8 @@ def test_cli_collect_writes_a_summary(tmp_path, monkeypatch):
     monkeypatch.setattr("sys.argv", argv)
     main()
     assert (out / "summary.json").exists()
-    assert (out / "episodes" / "episode_000000.npz").exists()
+    assert (out / "meta" / "info.json").exists()
+    assert (out / "data" / "chunk-000" / "file-000.parquet").exists()
 
 
 def test_cli_collect_rejects_unknown_names(monkeypatch):

@@ -1,4 +1,4 @@
-"""One command line: ``teleguide demo | teleop | tasks | collect``."""
+"""One command line: ``teleguide demo | teleop | tasks | collect | inspect``."""
 
 from __future__ import annotations
 
@@ -54,7 +54,8 @@ def collect(
     out: Path = Path("runs/collect"),
     workers: int = 1,
 ) -> None:
-    """Collect episodes with simulated operators; writes episodes and summary.json."""
+    """Collect episodes with simulated operators into a LeRobot v3 dataset at ``out``
+    (resumed when it exists), and write its summary.json."""
     from teleguide.sim.collect import CollectConfig
     from teleguide.sim.collect import collect as run
 
@@ -71,10 +72,32 @@ def collect(
     )
 
 
+def inspect(
+    path: tyro.conf.Positional[Path],
+    plot: int | None = None,
+    out: Path | None = None,
+    labels: Path | None = None,
+) -> None:
+    """Summarise a dataset; ``--plot K`` draws episode K's joints and contact torques to
+    ``--out`` (default ``PATH/episode_K.png``)."""
+    from teleguide.data.inspect import format_summary, plot_episode, summarize_dataset
+    from teleguide.data.lerobot import DatasetError
+    from teleguide.data.reader import load_dataset
+
+    try:
+        dataset = load_dataset(path, labels=labels)
+        print(format_summary(summarize_dataset(dataset)))
+        if plot is not None:
+            target = plot_episode(dataset, plot, out or path / f"episode_{plot}.png")
+            print(f"plot      {target}")
+    except (DatasetError, KeyError) as error:
+        raise SystemExit(f"error: {error}") from None
+
+
 def main() -> None:
     """Entry point of the ``teleguide`` command."""
     tyro.extras.subcommand_cli_from_dict(
-        {"demo": demo, "teleop": teleop, "tasks": tasks, "collect": collect}
+        {"demo": demo, "teleop": teleop, "tasks": tasks, "collect": collect, "inspect": inspect}
     )
 
 

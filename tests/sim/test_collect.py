@@ -2,9 +2,9 @@
 
 import json
 
-import numpy as np
 import pytest
 
+from teleguide.data.reader import load_dataset
 from teleguide.sim.collect import CollectConfig, collect
 
 
@@ -16,8 +16,9 @@ def test_collect_writes_episodes_and_summary(tmp_path):
         assert key in on_disk
     assert on_disk["episodes"] == 3 == on_disk["successes"] + on_disk["failures"]
     assert sum(on_disk["causes"].values()) == on_disk["failures"]
-    frames = np.load(tmp_path / "episodes" / "episode_000000.npz")
-    assert frames["timestamp"].ndim == 1 and len(frames["timestamp"]) > 10
+    dataset = load_dataset(tmp_path)
+    assert len(dataset.episodes) == 3
+    assert len(dataset.episode(0)["timestamp"]) > 10
 
 
 def test_worker_count_does_not_change_the_result(tmp_path):

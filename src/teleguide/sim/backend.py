@@ -209,6 +209,7 @@ class SimFollowerPair(Robot):
             self._obs[f"{s}_joint.tau_ext"] = self._tau[i]
             self._obs[f"{s}_gripper.pos"] = self._grip[i]
         self._servo = {s: fast_index(platform.arm_servos[s]) for s in SIDES}
+        self._fingers_ctrl = {s: fast_index(platform.finger_servos[s]) for s in SIDES}
         self._damper = {s: fast_index(platform.arm_dampers[s]) for s in SIDES}
         self._keys = {
             s: {k: f"{s}_{k}" for k in ("joint.pos", "joint.vel", "joint.tau_ext", "gripper.pos")}
@@ -253,12 +254,12 @@ class SimFollowerPair(Robot):
                     g = float(grip[0])
                 else:
                     g = float(np.asarray(grip, dtype=float).reshape(-1)[0])
-                if not np.isfinite(g):
+                if not math.isfinite(g):
                     self.rejected_commands += 1
                     g = self._sent[f"{s}_gripper.pos"][0]  # hold the last command
                 g = min(max(g, 0.0), 1.0)
                 self._sent[f"{s}_gripper.pos"][0] = g
-                ctrl[self.p.finger_servos[s]] = g * self.p.finger_stroke[s]
+                ctrl[self._fingers_ctrl[s]] = g * self.p.finger_stroke[s]
         return self._sent
 
 
@@ -334,10 +335,10 @@ class SimLeaderPair(Teleoperator):
         hand = self._hand[side]
         np.minimum(tau, MAX_HAND_TORQUE, out=hand)
         np.maximum(hand, -MAX_HAND_TORQUE, out=hand)
-        d = self.p.leader_data
-        d.qfrc_applied[self._dq[side]] = hand
-        trig = float(trigger_torque) if np.isfinite(trigger_torque) else 0.0
-        d.qfrc_applied[self._trig_v[side]] = min(max(trig, -1.0), 1.0)
+        applied = self.p.leader_data.qfrc_applied
+        applied[self._dq[side]] = hand
+        trig = float(trigger_torque)
+        applied[self._trig_v[side]] = min(max(trig, -1.0), 1.0) if math.isfinite(trig) else 0.0
 
 
 def make_sim_session(

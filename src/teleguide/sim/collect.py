@@ -1,8 +1,10 @@
-"""Collect teleoperation episodes with simulated operators, in parallel processes.
+"""Collect teleoperation episodes with simulated operators, in parallel processes,
+into a LeRobot v3 dataset.
 
 Episode ``i`` of a collection with seed ``S`` uses seed ``S + i``, so the result does
-not depend on how many workers ran it, and a collection can be extended or re-run
-episode by episode.
+not depend on how many workers ran it. Episodes are written in that order as they
+finish; running the same collection again on the same folder resumes it, skipping the
+episodes already there.
 """
 
 from __future__ import annotations
@@ -16,8 +18,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from teleguide.data.schema import episode_frames, episode_record, features
+from teleguide.data.writer import DatasetWriter
 from teleguide.sim.rollout import BASELINE_METHODS, Episode, run_episode
-from teleguide.sim.tasks import TASKS
+from teleguide.sim.tasks import TASKS, get_task
+from teleguide.teleop.session import SessionConfig
 
 SKILL_CHOICES = ("expert", "intermediate", "novice", "mixed")
 
@@ -45,17 +50,10 @@ class CollectConfig:
             raise ValueError("episodes and workers must be >= 1")
 
 
-def _run(args: tuple[str, str, str, int]) -> tuple[int, dict, dict[str, np.ndarray]]:
-    task, method, skill, seed = args
-    episode: Episode = run_episode(task, method, skill, seed)
-    return seed, episode.summary(), episode.frames
-
-
-def _write_episode(out: Path, index: int, summary: dict, frames: dict[str, np.ndarray]) -> None:
-    """NumPy dump of one episode (the dataset stage replaces this with LeRobot v3)."""
-    stem = out / "episodes" / f"episode_{index:06d}"
-    np.savez_compressed(stem.with_suffix(".npz"), **frames)
-    stem.with_suffix(".json").write_text(json.dumps(summary, indent=2) + "\n")
+def _run(args: tuple[str, str, str, int]) -> tuple[int, dict[str, np.ndarray], dict]:
+    task, method, operators, seed = args
+    episode: Episode = run_episode(task, method, operators, seed)
+    return seed, episode_frames(episode), episode_record(episode, operators)
 
 
 def summarize(summaries: list[dict]) -> dict:
@@ -78,35 +76,41 @@ def summarize(summaries: list[dict]) -> dict:
 
 
 def collect(config: CollectConfig, progress: bool = True) -> dict:
-    """Run the episodes, write each as it finishes, then ``summary.json``."""
+    """Run the episodes into the dataset at ``config.out``, each written as soon as it
+    and those before it have finished, then ``summary.json`` of the whole dataset."""
     out = Path(config.out)
-    (out / "episodes").mkdir(parents=True, exist_ok=True)
+    task = get_task(config.task)
+    fps = round(1.0 / SessionConfig().policy_dt)
+    writer = DatasetWriter(out, fps, features(task.feature_names()))
+    done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
     jobs = [
-        (config.task, config.method, config.operators, config.seed + i)
+        job
         for i in range(config.episodes)
+        if (job := (config.task, config.method, config.operators, config.seed + i)) not in done
     ]
-    summaries: dict[int, dict] = {}
-    bar = tqdm(total=len(jobs), desc=f"{config.task}/{config.method}", disable=not progress)
-    if config.workers == 1:
+    bar = tqdm(
+        total=config.episodes,
+        initial=config.episodes - len(jobs),
+        desc=f"{config.task}/{config.method}",
+        disable=not progress,
+    )
+    if config.workers == 1 or len(jobs) <= 1:
         results = map(_run, jobs)
         pool = None
     else:
-        pool = mp.get_context("spawn").Pool(config.workers)
-        results = pool.imap_unordered(_run, jobs)
+        pool = mp.get_context("spawn").Pool(min(config.workers, len(jobs)))
+        results = pool.imap(_run, jobs)  # in order: the dataset's episodes follow the seeds
     try:
-        for seed, summary, frames in results:
-            index = seed - config.seed
-            summary["episode_index"] = index
-            _write_episode(out, index, summary, frames)
-            summaries[index] = summary
+        for _, frames, record in results:
+            writer.add_episode(frames, task.description, record)
             bar.update()
-            bar.set_postfix(success=sum(s["outcome"] == "success" for s in summaries.values()))
+            bar.set_postfix(success=sum(e["outcome"] == "success" for e in writer.episodes))
     finally:
         bar.close()
         if pool is not None:
-            pool.close()
+            pool.terminate()
             pool.join()
-    summary = summarize([summaries[i] for i in sorted(summaries)])
+    summary = summarize(writer.episodes)
     summary.update(
         task=config.task, method=config.method, operators=config.operators, seed=config.seed
     )

@@ -12,6 +12,7 @@ nothing here knows which teleoperation method runs.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -153,6 +154,8 @@ class ArmOperator:
         # Tremor: a few sinusoids in 8-12 Hz with random phases, summed per joint.
         self._tremor_f = rng.uniform(8, 12, size=(3, 7))
         self._tremor_phase = rng.uniform(0, 2 * np.pi, size=(3, 7))
+        self._tremor_w = 2 * np.pi * self._tremor_f  # rad/s
+        self._tremor_gain = params.tremor / math.sqrt(3)  # three sinusoids, one RMS
         self._grip_shift = rng.normal(0, params.grasp_timing_std, len(script))
         self._seen: deque[tuple[float, dict[str, np.ndarray]]] = deque()
         self.index = -1  # current waypoint; -1 before the first
@@ -284,8 +287,11 @@ class ArmOperator:
             self.q_int = knot + s * self._goal_shift
             if self._tau >= self._seg_T + self._grip_shift[self.index]:
                 self.grip = self.script[self.index].grip
-        phase = 2 * np.pi * self._tremor_f * t + self._tremor_phase
-        return self.q_int + self.p.tremor / np.sqrt(3) * np.sin(phase).sum(0)
+        phase = self._tremor_w * t
+        phase += self._tremor_phase
+        tremor = np.sin(phase, out=phase).sum(0)
+        tremor *= self._tremor_gain
+        return self.q_int + tremor
 
     def hand_torque(self, t: float, q_l: np.ndarray, dq_l: np.ndarray) -> tuple[np.ndarray, float]:
         """Joint torque of the hand on the leader and the trigger closure it holds."""

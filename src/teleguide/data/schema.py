@@ -1,0 +1,145 @@
+"""Episode schema: what one teleoperation frame holds, as LeRobot features.
+
+Per frame (the policy rate):
+
+- ``observation.state``: per side, follower joint angles and velocities, gripper
+  closure, leader joint angles and velocities, trigger closure (60 values);
+- ``observation.environment_state``: the task's object features (poses);
+- ``observation.contact_torque``: the followers' contact-only joint torques;
+- ``observation.leader_torque``: the torque rendered on the leaders;
+- ``action``: per side, the follower joint-velocity command as issued (mean over the
+  policy period the frame starts) and the gripper command (16 values);
+- ``next.reward`` (+1 / -1 broadcast by outcome), ``next.done``, ``next.success``;
+- LeRobot's ``timestamp``, ``frame_index``, ``episode_index``, ``index``, ``task_index``.
+
+Per episode (columns of ``meta/episodes``): outcome, cause, failure frame (-1 for
+none), task, method, operator skill, population and seed, and the operator's parameters.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from teleguide.teleop.interfaces import SIDES
+
+if TYPE_CHECKING:
+    from teleguide.sim.rollout import Episode
+
+N_JOINTS = 7
+STATE = "observation.state"
+ENVIRONMENT = "observation.environment_state"
+CONTACT = "observation.contact_torque"
+LEADER_TORQUE = "observation.leader_torque"
+ACTION = "action"
+REWARD, DONE, SUCCESS = "next.reward", "next.done", "next.success"
+INDEX_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+EPISODE_COLUMNS = (  # ours, beside LeRobot's own episode columns
+    "outcome",
+    "cause",
+    "failure_frame",
+    "event_time_s",
+    "duration_s",
+    "task",
+    "method",
+    "skill",
+    "operators",
+    "seed",
+    "detail",
+    "operator",
+)
+
+
+def _joints(side: str, prefix: str, quantity: str) -> list[str]:
+    return [f"{side}_{prefix}joint{j + 1}.{quantity}" for j in range(N_JOINTS)]
+
+
+def state_names() -> list[str]:
+    """Names of the ``observation.state`` entries, in order."""
+    names = []
+    for s in SIDES:
+        names += _joints(s, "", "pos") + _joints(s, "", "vel") + [f"{s}_gripper.pos"]
+        names += _joints(s, "leader_", "pos") + _joints(s, "leader_", "vel")
+        names += [f"{s}_leader_trigger.pos"]
+    return names
+
+
+def action_names() -> list[str]:
+    """Names of the ``action`` entries: velocity commands and gripper per side."""
+    return [n for s in SIDES for n in [*_joints(s, "", "vel"), f"{s}_gripper.pos"]]
+
+
+def features(environment_names: list[str]) -> dict[str, dict]:
+    """LeRobot ``features`` of a teleguide dataset with these object feature names."""
+
+    def vector(names: list[str], dtype: str = "float32") -> dict:
+        return {"dtype": dtype, "shape": [len(names)], "names": names}
+
+    scalar = {"shape": [1], "names": None}
+    return {
+        STATE: vector(state_names()),
+        ENVIRONMENT: vector(list(environment_names)),
+        CONTACT: vector([n for s in SIDES for n in _joints(s, "", "tau_ext")]),
+        LEADER_TORQUE: vector([n for s in SIDES for n in _joints(s, "leader_", "effort")]),
+        ACTION: vector(action_names()),
+        REWARD: {"dtype": "float32", **scalar},
+        DONE: {"dtype": "bool", **scalar},
+        SUCCESS: {"dtype": "bool", **scalar},
+        "timestamp": {"dtype": "float32", **scalar},
+        **{k: {"dtype": "int64", **scalar} for k in INDEX_FEATURES[1:]},
+    }
+
+
+def episode_frames(episode: Episode) -> dict[str, np.ndarray]:
+    """The per-frame columns of one episode (without the dataset's index columns)."""
+    f = episode.frames
+    n = len(f["timestamp"])
+
+    def stack(parts: list[str]) -> np.ndarray:
+        return np.concatenate([f[p].reshape(n, -1) for p in parts], axis=1).astype(np.float32)
+
+    state = []
+    for s in SIDES:
+        state += [f"follower.{s}_joint.pos", f"follower.{s}_joint.vel"]
+        state += [f"follower.{s}_gripper.pos", f"leader.{s}_joint.pos"]
+        state += [f"leader.{s}_joint.vel", f"leader.{s}_gripper.pos"]
+    reward = 1.0 if episode.outcome.success else -1.0
+    done = np.zeros(n, dtype=bool)
+    done[-1] = True
+    return {
+        STATE: stack(state),
+        ENVIRONMENT: np.asarray(f["environment_state"], dtype=np.float32).reshape(n, -1),
+        CONTACT: stack([f"follower.{s}_joint.tau_ext" for s in SIDES]),
+        LEADER_TORQUE: stack([f"leader_torque.{s}_joint.effort" for s in SIDES]),
+        ACTION: stack(
+            [k for s in SIDES for k in (f"action.{s}_joint.vel", f"action.{s}_gripper.pos")]
+        ),
+        REWARD: np.full(n, reward, dtype=np.float32),
+        DONE: done,
+        SUCCESS: done & episode.outcome.success,
+        "timestamp": np.asarray(f["timestamp"], dtype=np.float32),
+    }
+
+
+def episode_record(episode: Episode, operators: str) -> dict:
+    """The per-episode metadata of one episode (JSON-ready scalars and strings)."""
+    summary = episode.summary()
+    frame = summary["event_frame"]
+    event = summary["event_time_s"]
+    return {
+        "outcome": summary["outcome"],
+        "cause": summary["cause"],
+        "failure_frame": -1 if frame is None or summary["outcome"] == "success" else int(frame),
+        "event_time_s": float("nan") if event is None else float(event),
+        "duration_s": float(summary["duration_s"]),
+        "task": episode.task,
+        "method": episode.method,
+        "skill": episode.skill,
+        "operators": operators,
+        "seed": int(episode.seed),
+        "detail": summary["detail"],
+        "operator": json.dumps(asdict(episode.operator), sort_keys=True),
+    }

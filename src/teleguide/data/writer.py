@@ -1,0 +1,185 @@
+"""Crash-safe LeRobot v3 writer: episode by episode, resumable.
+
+Each finished episode becomes one data file and one episode-metadata file, each written
+to a temporary name and renamed into place, and then ``info.json`` and ``stats.json``
+are rewritten the same way. The episode-metadata files are the record of what is in the
+dataset: a process killed at any instant leaves every finished episode readable and
+nothing of the unfinished one, and opening the folder again cleans what a killed write
+left behind and appends after the last finished episode.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from teleguide.data import lerobot as fmt
+from teleguide.data.lerobot import DatasetError
+
+ROBOT_TYPE = "xarm7_bimanual"
+
+
+class DatasetWriter:
+    """Appends episodes to the dataset at ``root`` (created, or resumed when it exists)."""
+
+    def __init__(
+        self, root: Path, fps: int, features: dict[str, dict], robot_type: str = ROBOT_TYPE
+    ):
+        self.root = Path(root)
+        self.fps, self.features, self.robot_type = int(fps), features, robot_type
+        self.episodes: list[dict] = []  # metadata rows, in episode order
+        self.tasks: list[str] = []
+        self._stats: list[dict[str, dict[str, np.ndarray]]] = []
+        if (self.root / fmt.INFO_PATH).exists():
+            self._resume()
+        self._write_info()
+
+    @property
+    def total_frames(self) -> int:
+        """Frames in the finished episodes."""
+        return sum(int(e["length"]) for e in self.episodes)
+
+    def _resume(self) -> None:
+        from teleguide.data.reader import read_episode_metadata
+
+        info = fmt.read_json(self.root / fmt.INFO_PATH)
+        if info.get("fps") != self.fps or info.get("features") != self.features:
+            raise DatasetError(
+                f"{self.root}: an existing dataset with other features or fps; "
+                "write to a new folder or collect the same kind of episodes"
+            )
+        self.episodes = read_episode_metadata(self.root)
+        if (self.root / fmt.TASKS_PATH).exists():
+            tasks = fmt.read_tasks(self.root)
+            self.tasks = [tasks[i] for i in sorted(tasks)]
+        self._stats = [_row_stats(e, self.features) for e in self.episodes]
+        self._clean()
+
+    def _clean(self) -> None:
+        """Remove temporary files and data files no finished episode refers to."""
+        kept = {
+            self.root
+            / fmt.DATA_PATH.format(
+                chunk_index=e["data/chunk_index"], file_index=e["data/file_index"]
+            )
+            for e in self.episodes
+        }
+        for folder in ("data", "meta"):
+            for path in (self.root / folder).rglob(".*.tmp"):
+                path.unlink()
+        for path in (self.root / "data").rglob("*.parquet"):
+            if path not in kept:
+                path.unlink()
+
+    def _task_index(self, task: str) -> int:
+        if task not in self.tasks:
+            self.tasks.append(task)
+            fmt.write_table(self.root / fmt.TASKS_PATH, fmt.tasks_table(self.tasks))
+        return self.tasks.index(task)
+
+    def add_episode(self, frames: dict[str, np.ndarray], task: str, record: dict) -> int:
+        """Write one finished episode: ``frames`` maps every non-index feature to its
+        (T, ...) values; ``record`` holds the episode's metadata (outcome, cause...).
+        Returns its episode index."""
+        length = self._check(frames)
+        index = len(self.episodes)
+        start = self.total_frames
+        columns = dict(frames)
+        columns["frame_index"] = np.arange(length, dtype=np.int64)
+        columns["episode_index"] = np.full(length, index, dtype=np.int64)
+        columns["index"] = np.arange(start, start + length, dtype=np.int64)
+        columns["task_index"] = np.full(length, self._task_index(task), dtype=np.int64)
+        chunk, file = fmt.chunk_file(index)
+        table = pa.table({k: fmt.to_arrow(columns[k], f) for k, f in self.features.items()})
+        data_path = self.root / fmt.DATA_PATH.format(chunk_index=chunk, file_index=file)
+        fmt.write_table(data_path, table)
+
+        stats = {k: fmt.feature_stats(columns[k]) for k in self.features}
+        row = {
+            "episode_index": index,
+            "tasks": [task],
+            "length": length,
+            "data/chunk_index": chunk,
+            "data/file_index": file,
+            "dataset_from_index": start,
+            "dataset_to_index": start + length,
+            "meta/episodes/chunk_index": chunk,
+            "meta/episodes/file_index": file,
+            **record,
+        }
+        meta = {k: [v] for k, v in row.items()}
+        for key, values in stats.items():
+            for stat, value in values.items():
+                meta[f"stats/{key}/{stat}"] = [value.tolist()]
+        episodes_path = self.root / fmt.EPISODES_PATH.format(chunk_index=chunk, file_index=file)
+        fmt.write_table(episodes_path, pa.table(meta))
+
+        self.episodes.append(row)
+        self._stats.append(stats)
+        self._write_info()
+        return index
+
+    def _check(self, frames: dict[str, np.ndarray]) -> int:
+        expected = [
+            k
+            for k in self.features
+            if k not in ("frame_index", "episode_index", "index", "task_index")
+        ]
+        missing = sorted(set(expected) - set(frames))
+        unknown = sorted(set(frames) - set(expected))
+        if missing or unknown:
+            raise DatasetError(f"episode frames: missing {missing}, unknown {unknown}")
+        lengths = {k: len(frames[k]) for k in expected}
+        if len(set(lengths.values())) != 1 or not next(iter(lengths.values())):
+            raise DatasetError(f"episode frames have unequal or zero lengths: {lengths}")
+        for key in expected:
+            value = np.asarray(frames[key])
+            width = math.prod(self.features[key]["shape"])
+            if value.reshape(len(value), -1).shape[1] != width:
+                raise DatasetError(
+                    f"episode frames: {key!r} has shape {value.shape}, expected (T, {width})"
+                )
+            if value.dtype.kind == "f" and not np.isfinite(value).all():
+                raise DatasetError(f"episode frames: {key!r} has non-finite values")
+        return next(iter(lengths.values()))
+
+    def _write_info(self) -> None:
+        n = len(self.episodes)
+        info = {
+            "codebase_version": fmt.CODEBASE_VERSION,
+            "robot_type": self.robot_type,
+            "total_episodes": n,
+            "total_frames": self.total_frames,
+            "total_tasks": len(self.tasks),
+            "chunks_size": fmt.CHUNKS_SIZE,
+            "data_files_size_in_mb": fmt.DATA_FILES_SIZE_IN_MB,
+            "video_files_size_in_mb": fmt.VIDEO_FILES_SIZE_IN_MB,
+            "fps": self.fps,
+            "splits": {"train": f"0:{n}"},
+            "data_path": fmt.DATA_PATH,
+            "video_path": None,
+            "features": self.features,
+        }
+        if self._stats:
+            stats = {
+                key: {
+                    s: v.tolist()
+                    for s, v in fmt.aggregate_stats([p[key] for p in self._stats]).items()
+                }
+                for key in self.features
+            }
+            fmt.write_json(self.root / fmt.STATS_PATH, stats)
+        fmt.write_json(self.root / fmt.INFO_PATH, info)
+
+
+def _row_stats(row: dict, features: dict) -> dict[str, dict[str, np.ndarray]]:
+    try:
+        return {
+            key: {s: np.asarray(row[f"stats/{key}/{s}"], dtype=float) for s in fmt.STATS}
+            for key in features
+        }
+    except KeyError as missing:
+        raise DatasetError(f"episode {row.get('episode_index')}: no statistic {missing}") from None

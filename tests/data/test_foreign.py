@@ -1,0 +1,96 @@
+"""Datasets written elsewhere: several episodes per file, variable-size lists, pandas
+task index, outcomes from a labels file."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from teleguide.data.reader import load_dataset
+from teleguide.data.transitions import build_transitions
+
+
+def _lerobot_style(root, lengths):
+    (root / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
+    (root / "data" / "chunk-000").mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    n = sum(lengths)
+    episode = np.repeat(np.arange(len(lengths)), lengths)
+    frame = np.concatenate([np.arange(k) for k in lengths])
+    state = rng.normal(size=(n, 4)).astype(np.float32)
+    action = rng.normal(size=(n, 2)).astype(np.float32)
+    table = pa.table(
+        {
+            "observation.state": pa.array(list(state), pa.list_(pa.float32())),
+            "action": pa.array(list(action), pa.list_(pa.float32())),
+            "timestamp": pa.array(frame / 10.0, pa.float32()),
+            "frame_index": pa.array(frame, pa.int64()),
+            "episode_index": pa.array(episode, pa.int64()),
+            "index": pa.array(np.arange(n), pa.int64()),
+            "task_index": pa.array(np.zeros(n, np.int64)),
+        }
+    )
+    pq.write_table(table, root / "data" / "chunk-000" / "file-000.parquet")
+    starts = np.cumsum([0, *lengths])
+    pq.write_table(
+        pa.table(
+            {
+                "episode_index": list(range(len(lengths))),
+                "tasks": [["fold the towel"]] * len(lengths),
+                "length": lengths,
+                "data/chunk_index": [0] * len(lengths),
+                "data/file_index": [0] * len(lengths),
+                "dataset_from_index": starts[:-1].tolist(),
+                "dataset_to_index": starts[1:].tolist(),
+            }
+        ),
+        root / "meta" / "episodes" / "chunk-000" / "file-000.parquet",
+    )
+    pq.write_table(
+        pa.table({"task_index": [0], "__index_level_0__": ["fold the towel"]}),
+        root / "meta" / "tasks.parquet",
+    )
+    scalar = {"shape": [1], "names": None}
+    info = {
+        "codebase_version": "v3.0",
+        "fps": 10,
+        "total_episodes": len(lengths),
+        "total_frames": n,
+        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+        "features": {
+            "observation.state": {"dtype": "float32", "shape": [4], "names": None},
+            "action": {"dtype": "float32", "shape": [2], "names": None},
+            "timestamp": {"dtype": "float32", **scalar},
+            **{
+                k: {"dtype": "int64", **scalar}
+                for k in ("frame_index", "episode_index", "index", "task_index")
+            },
+            "observation.images.top": {"dtype": "video", "shape": [3, 8, 8], "names": None},
+        },
+    }
+    (root / "meta" / "info.json").write_text(json.dumps(info))
+    return state, action
+
+
+def test_a_lerobot_dataset_trains_with_a_labels_file(tmp_path):
+    root = tmp_path / "towel"
+    state, action = _lerobot_style(root, [5, 3, 4])
+    labels = tmp_path / "labels.json"
+    labels.write_text(
+        json.dumps(
+            {"0": "success", "1": "failure", "2": {"outcome": "failure", "failure_frame": 1}}
+        )
+    )
+    dataset = load_dataset(root, labels=labels)
+    dataset.validate()
+    assert dataset.fps == 10 and dataset.tasks == {0: "fold the towel"}
+    np.testing.assert_array_equal(dataset.episode(1)["observation.state"], state[5:8])
+    t = build_transitions(dataset, horizon=1, observation_keys=("observation.state",))
+    np.testing.assert_array_equal(t.observations, state)
+    np.testing.assert_array_equal(t.actions, action)
+    # Episode 1 has no failure frame: it fails at its last frame.
+    np.testing.assert_array_equal(t.failure_soon[5:8], [0, 1, 1])
+    np.testing.assert_array_equal(t.failure_soon[8:], [1, 1, 1, 1])
