@@ -1,13 +1,15 @@
-"""One command line: ``teleguide demo | teleop | tasks | collect | inspect``."""
+"""One command line: ``teleguide demo | teleop | tasks | collect | inspect | train``."""
 
 from __future__ import annotations
 
 import json
 from dataclasses import asdict
 from pathlib import Path
+from typing import Annotated
 
 import tyro
 
+from teleguide.learn.config import LearnConfig
 from teleguide.teleop.methods import METHODS
 
 
@@ -94,10 +96,36 @@ def inspect(
         raise SystemExit(f"error: {error}") from None
 
 
+def train(
+    dataset: Path,
+    out: Path,
+    config: Annotated[LearnConfig, tyro.conf.arg(name="")] = LearnConfig(),
+    labels: Path | None = None,
+) -> None:
+    """Train the critic and actor on a dataset; writes the checkpoint, losses.csv,
+    metrics.json and scores.png to ``out`` (resumes from ``out/train_state``)."""
+    from teleguide.data.lerobot import DatasetError
+    from teleguide.learn.train import train as run
+
+    try:
+        metrics = run(dataset, out, config, labels=labels)
+    except DatasetError as error:
+        raise SystemExit(f"error: {error}") from None
+    keys = ("auroc_q", "auroc_aux", "lead_time_median_s", "false_alarm_rate", "heldout_episodes")
+    print(json.dumps({k: metrics[k] for k in keys}, indent=2))
+
+
 def main() -> None:
     """Entry point of the ``teleguide`` command."""
     tyro.extras.subcommand_cli_from_dict(
-        {"demo": demo, "teleop": teleop, "tasks": tasks, "collect": collect, "inspect": inspect}
+        {
+            "demo": demo,
+            "teleop": teleop,
+            "tasks": tasks,
+            "collect": collect,
+            "inspect": inspect,
+            "train": train,
+        }
     )
 
 

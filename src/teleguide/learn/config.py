@@ -1,0 +1,69 @@
+"""Every hyper-parameter of offline learning (Algorithm 1), in one place."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    """Critic, actor, calibration and training-loop settings."""
+
+    # Networks.
+    hidden: int = 256  # units per hidden layer
+    depth: int = 3  # hidden layers per MLP (critic trunks and actor)
+    # Bellman target y = r + gamma * Q_target(s', a'_data). With r = +-1 at every step,
+    # |Q| <= 1 / (1 - gamma); 0.95 looks about 20 frames (0.8 s at 25 fps) ahead.
+    gamma: float = 0.95
+    # Conservative term alpha * (logsumexp_a Q(s, a) - Q(s, a_data)).
+    alpha: float = 1.0
+    n_uniform: int = 10  # actions drawn uniformly over the action box, per state
+    n_perturbed: int = 10  # data actions plus Gaussian noise, per state
+    perturb_std: float = 0.3  # noise, in normalised action units (box half-width = 1)
+    # Auxiliary failure head: BCE on y^(H) with weight lambda_fail.
+    lambda_fail: float = 1.0
+    horizon: int = 25  # H, frames (1 s at 25 fps)
+    # Target networks: a hard copy every target_period updates, or Polyak averaging
+    # with rate polyak when it is > 0.
+    target_period: int = 500
+    polyak: float = 0.0
+    critic_lr: float = 3e-4
+    # Actor: -Q(s, pi(s)) / mean|Q| + lambda_anchor ||pi(s) - a_tele||^2 + beta ||pi(s)||^2,
+    # actions in normalised units; dividing Q by its batch mean magnitude makes the
+    # anchor weight mean the same on every task.
+    actor_lr: float = 1e-4
+    lambda_anchor: float = 1.0
+    beta: float = 1e-3
+    # Calibration: Q_min, Q_max at robust quantiles of Q(s, a_data) over the training
+    # set; tau at a low quantile of the normalised score over successful trajectories.
+    q_low_quantile: float = 0.02
+    q_high_quantile: float = 0.98
+    tau_quantile: float = 0.05
+    # Training loop.
+    batch_size: int = 256
+    steps: int = 20_000
+    log_every: int = 100  # updates between loss rows in losses.csv
+    save_every: int = 2_000  # updates between resumable checkpoints
+    heldout_fraction: float = 0.2  # episodes held out for the metrics, by seeded split
+    seed: int = 0
+    device: str = "cpu"  # "cuda" when available and asked for
+    bf16: bool = False  # bfloat16 autocast of the updates (calibration stays float32)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.gamma < 1.0:
+            raise ValueError("gamma must be in (0, 1)")
+        if min(self.hidden, self.depth, self.batch_size, self.horizon, self.steps) < 1:
+            raise ValueError("hidden, depth, batch_size, horizon and steps must be >= 1")
+        if self.alpha < 0 or self.lambda_fail < 0 or self.lambda_anchor < 0 or self.beta < 0:
+            raise ValueError("loss weights must be >= 0")
+        if self.n_uniform + self.n_perturbed < 1:
+            raise ValueError("the log-sum-exp needs at least one sampled action")
+        if not 0.0 <= self.polyak < 1.0:
+            raise ValueError("polyak must be in [0, 1)")
+        if not 0.0 < self.heldout_fraction < 1.0:
+            raise ValueError("heldout_fraction must be in (0, 1)")
+
+    @property
+    def q_bound(self) -> float:
+        """``1 / (1 - gamma)``: no return of +-1 rewards exceeds it."""
+        return 1.0 / (1.0 - self.gamma)

@@ -1,0 +1,115 @@
+"""Critic (two Q heads and an auxiliary failure head) and actor, with the dataset's
+normalisation stored inside them."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def mlp(inputs: int, hidden: int, depth: int, outputs: int) -> nn.Sequential:
+    """``depth`` ReLU layers of ``hidden`` units, then a linear output."""
+    layers: list[nn.Module] = []
+    width = inputs
+    for _ in range(depth):
+        layers += [nn.Linear(width, hidden), nn.ReLU()]
+        width = hidden
+    layers.append(nn.Linear(width, outputs))
+    return nn.Sequential(*layers)
+
+
+class Normalizer(nn.Module):
+    """Observation standardisation and the action box ``[low, high]`` (buffers, saved
+    with the weights)."""
+
+    def __init__(self, obs_dim: int, act_dim: int) -> None:
+        super().__init__()
+        self.register_buffer("obs_mean", torch.zeros(obs_dim))
+        self.register_buffer("obs_std", torch.ones(obs_dim))
+        self.register_buffer("obs_low", torch.full((obs_dim,), -torch.inf))
+        self.register_buffer("obs_high", torch.full((obs_dim,), torch.inf))
+        self.register_buffer("act_low", -torch.ones(act_dim))
+        self.register_buffer("act_high", torch.ones(act_dim))
+
+    def fit(self, observations: torch.Tensor, actions: torch.Tensor, margin: float = 0.05):
+        """Statistics of the training data; the action box is its range widened by
+        ``margin`` of the span on each side."""
+        self.obs_mean.copy_(observations.mean(0))
+        self.obs_std.copy_(observations.std(0).clamp_min(1e-3))
+        self.obs_low.copy_(observations.min(0).values)
+        self.obs_high.copy_(observations.max(0).values)
+        low, high = actions.min(0).values, actions.max(0).values
+        span = (high - low).clamp_min(1e-3)
+        self.act_low.copy_(low - margin * span)
+        self.act_high.copy_(high + margin * span)
+
+    def obs(self, s: torch.Tensor) -> torch.Tensor:
+        """Standardised observation, clipped to the training range first."""
+        s = torch.maximum(torch.minimum(s, self.obs_high), self.obs_low)
+        return (s - self.obs_mean) / self.obs_std
+
+    def act(self, a: torch.Tensor) -> torch.Tensor:
+        """Action in box units: ``[low, high] -> [-1, 1]``."""
+        return 2.0 * (a - self.act_low) / (self.act_high - self.act_low) - 1.0
+
+    def unact(self, u: torch.Tensor) -> torch.Tensor:
+        """Box units back to an action."""
+        return self.act_low + 0.5 * (u + 1.0) * (self.act_high - self.act_low)
+
+
+class Critic(nn.Module):
+    """``Q1, Q2`` on separate trunks over ``(s, a)`` (normalised inside), bounded to
+    ``+-q_bound``; the failure head reads the first trunk's last hidden layer."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: int, depth: int, q_bound: float):
+        super().__init__()
+        self.q_bound = float(q_bound)
+        self.trunk1 = mlp(obs_dim + act_dim, hidden, depth - 1, hidden)
+        self.trunk2 = mlp(obs_dim + act_dim, hidden, depth - 1, hidden)
+        self.head1, self.head2 = nn.Linear(hidden, 1), nn.Linear(hidden, 1)
+        self.fail_head = nn.Linear(hidden, 1)
+
+    def forward(self, s: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """``Q1, Q2, failure logit`` for normalised observation ``s`` and action ``u``
+        (box units)."""
+        x = torch.cat([s, u], dim=-1)
+        h1 = torch.relu(self.trunk1(x))
+        h2 = torch.relu(self.trunk2(x))
+        b = self.q_bound
+        q1 = b * torch.tanh(self.head1(h1).squeeze(-1) / b)
+        q2 = b * torch.tanh(self.head2(h2).squeeze(-1) / b)
+        return q1, q2, self.fail_head(h1).squeeze(-1)
+
+
+class Actor(nn.Module):
+    """``pi(s)`` in box units, inside ``[-1, 1]`` (the action limits) by a tanh."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: int, depth: int) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim, hidden, depth, act_dim)
+
+    def forward(self, s: torch.Tensor) -> torch.Tensor:
+        """Action in box units for normalised observation ``s``."""
+        return torch.tanh(self.net(s))
+
+
+class Model(nn.Module):
+    """Everything a checkpoint holds: normaliser, critic, actor."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: int, depth: int, q_bound: float):
+        super().__init__()
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.norm = Normalizer(obs_dim, act_dim)
+        self.critic = Critic(obs_dim, act_dim, hidden, depth, q_bound)
+        self.actor = Actor(obs_dim, act_dim, hidden, depth)
+
+    @torch.no_grad()
+    def score(self, s: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Raw observations and actions -> ``min(Q1, Q2)`` and the failure probability."""
+        q1, q2, logit = self.critic(self.norm.obs(s), self.norm.act(a))
+        return torch.minimum(q1, q2), torch.sigmoid(logit)
+
+    @torch.no_grad()
+    def act(self, s: torch.Tensor) -> torch.Tensor:
+        """Raw observation -> the actor's action."""
+        return self.norm.unact(self.actor(self.norm.obs(s)))

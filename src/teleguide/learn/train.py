@@ -1,0 +1,279 @@
+"""``teleguide train``: a dataset in, a calibrated checkpoint and its metrics out.
+
+Episodes are split (seeded, stratified by outcome) into training and held-out sets;
+the critic and actor train on the first; calibration uses the training scores; the
+metrics, with two reference scores beside the critic's, use the held-out episodes.
+Training is resumable from ``OUT/train_state`` and deterministic for a seed.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from teleguide.data.reader import Dataset, load_dataset
+from teleguide.data.transitions import Transitions, build_transitions
+from teleguide.learn import checkpoint
+from teleguide.learn.calibration import Calibration, calibrate
+from teleguide.learn.config import LearnConfig
+from teleguide.learn.cql import CQL
+from teleguide.learn.metrics import plot_scores, warning_quality
+from teleguide.learn.networks import Model
+
+
+def split_episodes(dataset: Dataset, fraction: float, seed: int) -> tuple[list[int], list[int]]:
+    """Training and held-out episode indices, the same fraction of each outcome held out."""
+    rng = np.random.default_rng(seed)
+    train, held = [], []
+    for success in (True, False):
+        group = [i for i, lab in sorted(dataset.labels.items()) if lab.success == success]
+        rng.shuffle(group)
+        k = round(fraction * len(group))
+        if len(group) >= 2:
+            k = min(max(k, 1), len(group) - 1)
+        held += group[:k]
+        train += group[k:]
+    return sorted(train), sorted(held)
+
+
+def _tensors(t: Transitions, model: Model, device: str) -> dict[str, torch.Tensor]:
+    norm = model.norm
+    as_t = lambda x: torch.as_tensor(x, device=device)  # noqa: E731
+    with torch.no_grad():
+        return {
+            "s": norm.obs(as_t(t.observations)),
+            "u": norm.act(as_t(t.actions)),
+            "s2": norm.obs(as_t(t.next_observations)),
+            "u2": norm.act(as_t(t.next_actions)),
+            "r": as_t(t.rewards),
+            "done": as_t(t.dones),
+            "y": as_t(t.failure_soon),
+        }
+
+
+def scores(model: Model, t: Transitions, batch: int = 8192) -> tuple[np.ndarray, np.ndarray]:
+    """``min(Q1, Q2)`` and the failure probability at every transition (float32)."""
+    device = next(model.parameters()).device
+    q, p = [], []
+    for i in range(0, len(t), batch):
+        s = torch.as_tensor(t.observations[i : i + batch], device=device)
+        a = torch.as_tensor(t.actions[i : i + batch], device=device)
+        qi, pi = model.score(s, a)
+        q.append(qi.cpu().numpy())
+        p.append(pi.cpu().numpy())
+    return np.concatenate(q), np.concatenate(p)
+
+
+def _logistic_reference(train: Transitions, held: Transitions, seed: int) -> tuple:
+    """A logistic-regression classifier of y^(H) on (s, a): risk on train and held-out."""
+    x = np.concatenate([train.observations, train.actions], 1).astype(np.float64)
+    mean, std = x.mean(0), x.std(0) + 1e-6
+    g = torch.Generator().manual_seed(seed)
+    xt = torch.as_tensor((x - mean) / std, dtype=torch.float32)
+    yt = torch.as_tensor(train.failure_soon)
+    w = torch.zeros(xt.shape[1], requires_grad=True)
+    b = torch.zeros(1, requires_grad=True)
+    opt = torch.optim.Adam([w, b], lr=0.05)
+    for _ in range(300):
+        idx = torch.randint(len(xt), (min(4096, len(xt)),), generator=g)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(xt[idx] @ w + b, yt[idx])
+        loss = loss + 1e-3 * w.pow(2).sum()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    def risk(t: Transitions) -> np.ndarray:
+        z = np.concatenate([t.observations, t.actions], 1)
+        z = torch.as_tensor((z - mean) / std, dtype=torch.float32)
+        with torch.no_grad():
+            return torch.sigmoid(z @ w + b).numpy()
+
+    return risk(train), risk(held)
+
+
+def _per_episode(t: Transitions, values: np.ndarray) -> list[np.ndarray]:
+    return [values[t.episode_index == e] for e in np.unique(t.episode_index)]
+
+
+def _failure_frames(dataset: Dataset, t: Transitions) -> list[int | None]:
+    out = []
+    for e in np.unique(t.episode_index):
+        label = dataset.labels[int(e)]
+        n = int((t.episode_index == e).sum())
+        out.append(
+            None
+            if label.success
+            else (n - 1 if label.failure_frame is None else label.failure_frame)
+        )
+    return out
+
+
+def evaluate(
+    model: Model,
+    calibration: Calibration,
+    dataset: Dataset,
+    train: Transitions,
+    held: Transitions,
+    config: LearnConfig,
+    out: Path | None = None,
+) -> dict:
+    """Held-out warning quality of ``1 - Q~`` and of the failure head, with the
+    time-alone and logistic-regression references; thresholds come from the training
+    successes at the calibration quantile."""
+    fps, horizon = dataset.fps, config.horizon
+    frames = _failure_frames(dataset, held)
+    _, p_train = scores(model, train)
+    q_held, p_held = scores(model, held)
+    win = train.rewards > 0
+
+    def threshold(train_risk: np.ndarray) -> float:
+        return float(np.quantile(train_risk[win], 1.0 - config.tau_quantile))
+
+    def quality(train_risk, held_risk, thr=None):
+        thr = threshold(train_risk) if thr is None else thr
+        return warning_quality(_per_episode(held, held_risk), frames, thr, horizon, fps)
+
+    critic = quality(None, 1.0 - calibration.normalise(q_held), 1.0 - calibration.tau)
+    aux = quality(p_train, p_held)
+
+    def elapsed(t: Transitions) -> np.ndarray:
+        lengths = {e: (t.episode_index == e).sum() for e in np.unique(t.episode_index)}
+        return t.frame_index / np.array([lengths[e] for e in t.episode_index], float)
+
+    time_alone = quality(elapsed(train), elapsed(held))
+    logistic = quality(*_logistic_reference(train, held, config.seed))
+    metrics = {
+        "auroc_q": critic.auroc,
+        "auroc_aux": aux.auroc,
+        "lead_time_median_s": critic.lead_time_median_s,
+        "false_alarm_rate": critic.false_alarm_rate,
+        "heldout_episodes": len(frames),
+        "heldout_failures": sum(f is not None for f in frames),
+        "aux_head": aux.to_dict(),
+        "references": {"time_alone": time_alone.to_dict(), "logistic": logistic.to_dict()},
+        "horizon_frames": horizon,
+        "fps": fps,
+    }
+    if out is not None:
+        q_norm = [calibration.normalise(q) for q in _per_episode(held, q_held)]
+        plot_scores(q_norm, frames, calibration.tau, fps, out / "scores.png")
+    return metrics
+
+
+def train(
+    dataset_dir: Path | str,
+    out_dir: Path | str,
+    config: LearnConfig = LearnConfig(),
+    labels: Path | str | None = None,
+    progress: bool = True,
+) -> dict:
+    """Train, calibrate, save the checkpoint in ``out_dir`` and return its metrics."""
+    torch.set_flush_denormal(True)  # saturated tanh heads otherwise slow every update
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    dataset = load_dataset(dataset_dir, labels=labels)
+    train_ids, held_ids = split_episodes(dataset, config.heldout_fraction, config.seed)
+    train_t = build_transitions(dataset, config.horizon, episodes=train_ids)
+    held_t = build_transitions(dataset, config.horizon, episodes=held_ids)
+
+    torch.manual_seed(config.seed)
+    device = config.device
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise SystemExit("--device cuda asked for, but CUDA is not available")
+    model = Model(
+        train_t.observations.shape[1],
+        train_t.actions.shape[1],
+        config.hidden,
+        config.depth,
+        config.q_bound,
+    ).to(device)
+    model.norm.fit(
+        torch.as_tensor(train_t.observations, device=device),
+        torch.as_tensor(train_t.actions, device=device),
+    )
+    learner = CQL(model, config)
+    generator = torch.Generator(device=device).manual_seed(config.seed)
+    state_dir, step = out / "train_state", 0
+    if (state_dir / "state.json").exists():
+        step = checkpoint.load_training_state(state_dir, learner, generator)
+    data = _tensors(train_t, model, device)
+
+    log_path = out / "losses.csv"
+    columns = [
+        "step",
+        *(
+            f"critic_{k}"
+            for k in ("total", "bellman", "conservative", "fail", "q_data", "q_sampled")
+        ),
+        *(f"actor_{k}" for k in ("total", "q_term", "anchor", "regulariser")),
+    ]
+    if step == 0 or not log_path.exists():
+        with open(log_path, "w", newline="") as f:
+            csv.writer(f).writerow(columns)
+    board = _tensorboard(out)
+    bar = tqdm(total=config.steps, initial=step, desc="train", disable=not progress)
+    while step < config.steps:
+        idx = torch.randint(len(train_t), (config.batch_size,), generator=generator, device=device)
+        critic_terms, actor_terms = learner.update({k: v[idx] for k, v in data.items()}, generator)
+        step += 1
+        bar.update()
+        if step % config.log_every == 0 or step == config.steps:
+            row = [step, *asdict(critic_terms).values(), *asdict(actor_terms).values()]
+            with open(log_path, "a", newline="") as f:
+                csv.writer(f).writerow(row)
+            bar.set_postfix(
+                bellman=f"{critic_terms.bellman:.3f}", cons=f"{critic_terms.conservative:.2f}"
+            )
+            if board is not None:
+                for name, value in zip(columns[1:], row[1:], strict=True):
+                    board.add_scalar(name, value, step)
+        if step % config.save_every == 0 or step == config.steps:
+            checkpoint.save_training_state(state_dir, learner, step, generator)
+    bar.close()
+    if board is not None:
+        board.close()
+
+    model.eval()
+    q_train, _ = scores(model, train_t)
+    calibration = calibrate(
+        q_train,
+        train_t.rewards > 0,
+        config.q_low_quantile,
+        config.q_high_quantile,
+        config.tau_quantile,
+    )
+    info = checkpoint.model_info(
+        config,
+        model.obs_dim,
+        model.act_dim,
+        dataset={
+            "root": str(Path(dataset_dir).resolve()),
+            "fingerprint": checkpoint.fingerprint([train_t.observations, train_t.actions]),
+            "episodes": len(dataset.episodes),
+            "train_episodes": train_ids,
+            "heldout_episodes": held_ids,
+            "fps": dataset.fps,
+            "observation_keys": ["observation.state", "observation.environment_state"],
+            "action_key": "action",
+            "tasks": sorted({str(e.get("task", "")) for e in dataset.episodes}),
+        },
+    )
+    checkpoint.save(out, model.cpu(), info, calibration)
+    metrics = evaluate(model, calibration, dataset, train_t, held_t, config, out)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    return metrics
+
+
+def _tensorboard(out: Path):
+    if importlib.util.find_spec("tensorboard") is None:
+        return None
+    from torch.utils.tensorboard import SummaryWriter
+
+    return SummaryWriter(str(out / "tensorboard"))
