@@ -86,13 +86,17 @@ def time_d3rlpy(data, config: LearnConfig, steps: int) -> float | None:
     terminals = data["done"].numpy().copy()
     terminals[-1] = 1.0
     dataset = d3rlpy.dataset.MDPDataset(
-        observations=data["s"].numpy(), actions=data["u"].numpy(),
-        rewards=data["r"].numpy()[:, None], terminals=terminals,
+        observations=data["s"].numpy(),
+        actions=data["u"].numpy(),
+        rewards=data["r"].numpy()[:, None],
+        terminals=terminals,
     )
     encoder = VectorEncoderFactory(hidden_units=[config.hidden] * config.depth)
     cql = d3rlpy.algos.CQLConfig(
-        batch_size=config.batch_size, n_action_samples=config.n_uniform,
-        actor_encoder_factory=encoder, critic_encoder_factory=encoder,
+        batch_size=config.batch_size,
+        n_action_samples=config.n_uniform,
+        actor_encoder_factory=encoder,
+        critic_encoder_factory=encoder,
     ).create(device="cpu:0")
     cql.build_with_dataset(dataset)
     batches = [dataset.sample_transition_batch(config.batch_size) for _ in range(16)]
@@ -107,17 +111,23 @@ def time_d3rlpy(data, config: LearnConfig, steps: int) -> float | None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--steps", type=int, default=100)
-    parser.add_argument("--bf16", action=argparse.BooleanOptionalAction, default=True,
-                        help="bfloat16 autocast of teleguide's updates")
+    parser.add_argument(
+        "--bf16",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="bfloat16 autocast of teleguide's updates",
+    )
     args = parser.parse_args()
     torch.set_flush_denormal(True)
-    config = LearnConfig(hidden=256, depth=3, n_uniform=10, n_perturbed=10, batch_size=256,
-                         bf16=args.bf16)
+    config = LearnConfig(
+        hidden=256, depth=3, n_uniform=10, n_perturbed=10, batch_size=256, bf16=args.bf16
+    )
     data = synthetic()
     peak32 = matmul_peak(torch.float32)
     peak16 = matmul_peak(torch.bfloat16)
-    fp32_rate, flops = time_teleguide(data, LearnConfig(**{**config.__dict__, "bf16": False}),
-                                      args.steps)
+    fp32_rate, flops = time_teleguide(
+        data, LearnConfig(**{**config.__dict__, "bf16": False}), args.steps
+    )
     rate = time_teleguide(data, config, args.steps)[0] if args.bf16 else fp32_rate
     d3 = time_d3rlpy(data, config, args.steps)
     print(f"threads: {torch.get_num_threads()}, torch {torch.__version__}")

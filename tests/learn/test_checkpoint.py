@@ -35,7 +35,9 @@ def test_round_trip_and_contents(saved):
     for key, value in model.state_dict().items():
         torch.testing.assert_close(loaded.state_dict()[key], value, rtol=0, atol=0)
     assert sorted(p.name for p in path.iterdir()) == [
-        "calibration.json", "config.json", "model.safetensors"
+        "calibration.json",
+        "config.json",
+        "model.safetensors",
     ]
 
 
@@ -72,8 +74,10 @@ def test_export_path_does_not_import_torch():
     import subprocess
     import sys
 
-    code = ("import sys; import teleguide.learn.export; "
-            "assert 'torch' not in sys.modules, 'torch imported'")
+    code = (
+        "import sys; import teleguide.learn.export; "
+        "assert 'torch' not in sys.modules, 'torch imported'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 

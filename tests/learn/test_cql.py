@@ -40,8 +40,17 @@ def test_update_returns_finite_frozen_losses(obs, act):
 
 def _train(alpha: float, steps: int = 400) -> tuple[Model, dict]:
     torch.manual_seed(0)
-    config = LearnConfig(hidden=64, depth=2, alpha=alpha, n_uniform=8, n_perturbed=4,
-                         gamma=0.9, target_period=50, steps=steps, critic_lr=1e-3)
+    config = LearnConfig(
+        hidden=64,
+        depth=2,
+        alpha=alpha,
+        n_uniform=8,
+        n_perturbed=4,
+        gamma=0.9,
+        target_period=50,
+        steps=steps,
+        critic_lr=1e-3,
+    )
     model = Model(6, 2, 64, 2, config.q_bound)
     learner = CQL(model, config)
     data = _batch(2048, 6, 2)
@@ -86,7 +95,12 @@ def test_actor_stays_inside_the_action_box():
 
 
 def test_bad_configs_are_rejected():
-    for kwargs in ({"gamma": 1.0}, {"alpha": -1}, {"n_uniform": 0, "n_perturbed": 0},
-                   {"polyak": 1.0}, {"heldout_fraction": 0.0}):
+    for kwargs in (
+        {"gamma": 1.0},
+        {"alpha": -1},
+        {"n_uniform": 0, "n_perturbed": 0},
+        {"polyak": 1.0},
+        {"heldout_fraction": 0.0},
+    ):
         with pytest.raises(ValueError):
             LearnConfig(**kwargs)

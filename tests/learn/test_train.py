@@ -12,8 +12,17 @@ from safetensors.torch import load_file
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.train import train
 
-TINY = LearnConfig(hidden=32, depth=2, n_uniform=2, n_perturbed=2, batch_size=64, steps=20,
-                   log_every=5, save_every=10, heldout_fraction=0.34)
+TINY = LearnConfig(
+    hidden=32,
+    depth=2,
+    n_uniform=2,
+    n_perturbed=2,
+    batch_size=64,
+    steps=20,
+    log_every=5,
+    save_every=10,
+    heldout_fraction=0.34,
+)
 
 
 def _weights(path):
@@ -23,15 +32,26 @@ def _weights(path):
 def test_outputs_and_determinism(collected, tmp_path):
     metrics = train(collected, tmp_path / "a", TINY, progress=False)
     out = tmp_path / "a"
-    for name in ("model.safetensors", "config.json", "calibration.json", "metrics.json",
-                 "losses.csv", "scores.png"):
+    for name in (
+        "model.safetensors",
+        "config.json",
+        "calibration.json",
+        "metrics.json",
+        "losses.csv",
+        "scores.png",
+    ):
         assert (out / name).exists(), name
     on_disk = json.loads((out / "metrics.json").read_text())
-    for key in ("auroc_q", "auroc_aux", "lead_time_median_s", "false_alarm_rate",
-                "heldout_episodes"):
+    for key in (
+        "auroc_q",
+        "auroc_aux",
+        "lead_time_median_s",
+        "false_alarm_rate",
+        "heldout_episodes",
+    ):
         assert key in on_disk
     assert on_disk["heldout_episodes"] == metrics["heldout_episodes"] >= 1
-    rows = list(csv.DictReader(open(out / "losses.csv")))
+    rows = list(csv.DictReader((out / "losses.csv").read_text().splitlines()))
     assert [int(r["step"]) for r in rows] == [5, 10, 15, 20]
     assert all(math.isfinite(float(r["critic_total"])) for r in rows)
     info = json.loads((out / "config.json").read_text())
@@ -49,5 +69,6 @@ def test_resume_continues_exactly(collected, tmp_path):
     train(collected, tmp_path / "resumed", TINY, progress=False)
     a, b = _weights(tmp_path / "full"), _weights(tmp_path / "resumed")
     assert all(torch.equal(a[k], b[k]) for k in a)
-    steps = [int(r["step"]) for r in csv.DictReader(open(tmp_path / "resumed" / "losses.csv"))]
+    log = (tmp_path / "resumed" / "losses.csv").read_text().splitlines()
+    steps = [int(r["step"]) for r in csv.DictReader(log)]
     assert steps == [5, 10, 15, 20]
