@@ -49,3 +49,16 @@ def dataset_copy(collected, tmp_path):
     root = tmp_path / "dataset"
     shutil.copytree(collected, root)
     return root
+
+
+@pytest.fixture(scope="session")
+def tiny_model(collected, tmp_path_factory):
+    """A checkpoint trained for a few updates on the collected dataset."""
+    from teleguide.learn.config import LearnConfig
+    from teleguide.learn.train import train
+
+    out = tmp_path_factory.mktemp("tiny_model")
+    config = LearnConfig(hidden=32, depth=2, n_uniform=2, n_perturbed=2, batch_size=64,
+                         steps=30, save_every=30, heldout_fraction=0.34)
+    train(collected, out, config, progress=False)
+    return out

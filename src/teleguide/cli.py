@@ -55,6 +55,7 @@ def collect(
     seed: int = 0,
     out: Path = Path("runs/collect"),
     workers: int = 1,
+    model: Path | None = None,
 ) -> None:
     """Collect episodes with simulated operators into a LeRobot v3 dataset at ``out``
     (resumed when it exists), and write its summary.json."""
@@ -62,7 +63,7 @@ def collect(
     from teleguide.sim.collect import collect as run
 
     try:
-        config = CollectConfig(task, method, episodes, operators, seed, out, workers)
+        config = CollectConfig(task, method, episodes, operators, seed, out, workers, model)
     except (KeyError, ValueError) as error:
         raise SystemExit(str(error)) from None
     summary = run(config)

@@ -72,13 +72,33 @@ def action_names() -> list[str]:
     return [n for s in SIDES for n in [*_joints(s, "", "vel"), f"{s}_gripper.pos"]]
 
 
-def features(environment_names: list[str]) -> dict[str, dict]:
-    """LeRobot ``features`` of a teleguide dataset with these object feature names."""
+ASSIST_FEATURES = (
+    "assist.q_norm",
+    "assist.g",
+    "assist.a_assist",
+    "assist.dq_des",
+    "assist.tau_guide",
+)
+
+
+def features(environment_names: list[str], assisted: bool = False) -> dict[str, dict]:
+    """LeRobot ``features`` of a teleguide dataset with these object feature names;
+    ``assisted`` adds what the assistance did at each frame (``assist.*``)."""
 
     def vector(names: list[str], dtype: str = "float32") -> dict:
         return {"dtype": dtype, "shape": [len(names)], "names": names}
 
     scalar = {"shape": [1], "names": None}
+    extra = {}
+    if assisted:
+        leader_vel = [n for s in SIDES for n in _joints(s, "leader_", "vel")]
+        extra = {
+            "assist.q_norm": {"dtype": "float32", **scalar},
+            "assist.g": {"dtype": "float32", **scalar},
+            "assist.a_assist": vector(action_names()),
+            "assist.dq_des": vector(leader_vel),
+            "assist.tau_guide": vector([n for s in SIDES for n in _joints(s, "leader_", "effort")]),
+        }
     return {
         STATE: vector(state_names()),
         ENVIRONMENT: vector(list(environment_names)),
@@ -90,7 +110,40 @@ def features(environment_names: list[str]) -> dict[str, dict]:
         SUCCESS: {"dtype": "bool", **scalar},
         "timestamp": {"dtype": "float32", **scalar},
         **{k: {"dtype": "int64", **scalar} for k in INDEX_FEATURES[1:]},
+        **extra,
     }
+
+
+STATE_PARTS = (  # (group, key suffix) of each observation.state block, per side
+    ("follower", "joint.pos"),
+    ("follower", "joint.vel"),
+    ("follower", "gripper.pos"),
+    ("leader", "joint.pos"),
+    ("leader", "joint.vel"),
+    ("leader", "gripper.pos"),
+)
+ACTION_PARTS = ("joint.vel", "gripper.pos")
+
+
+def observation_vector(
+    leader: dict[str, np.ndarray], follower: dict[str, np.ndarray], environment: np.ndarray
+) -> np.ndarray:
+    """``observation.state`` then ``observation.environment_state`` of one instant, as
+    the learned model reads them (float32)."""
+    groups = {"leader": leader, "follower": follower}
+    parts = [np.ravel(groups[g][f"{s}_{k}"]) for s in SIDES for g, k in STATE_PARTS]
+    return np.concatenate([*parts, np.ravel(environment)]).astype(np.float32)
+
+
+def action_vector(command: dict[str, np.ndarray]) -> np.ndarray:
+    """``action`` of one frame: per side the velocity command and the gripper command."""
+    return np.concatenate([np.ravel(command[f"{s}_{k}"]) for s in SIDES for k in ACTION_PARTS])
+
+
+def action_slices() -> dict[str, slice]:
+    """Each arm's joint-velocity entries in ``action``."""
+    width = N_JOINTS + 1
+    return {s: slice(i * width, i * width + N_JOINTS) for i, s in enumerate(SIDES)}
 
 
 def episode_frames(episode: Episode) -> dict[str, np.ndarray]:
@@ -101,12 +154,9 @@ def episode_frames(episode: Episode) -> dict[str, np.ndarray]:
     def stack(parts: list[str]) -> np.ndarray:
         return np.concatenate([f[p].reshape(n, -1) for p in parts], axis=1).astype(np.float32)
 
-    state = []
-    for s in SIDES:
-        state += [f"follower.{s}_joint.pos", f"follower.{s}_joint.vel"]
-        state += [f"follower.{s}_gripper.pos", f"leader.{s}_joint.pos"]
-        state += [f"leader.{s}_joint.vel", f"leader.{s}_gripper.pos"]
+    state = [f"{g}.{s}_{k}" for s in SIDES for g, k in STATE_PARTS]
     reward = 1.0 if episode.outcome.success else -1.0
+    assist = {k: np.asarray(f[k], dtype=np.float32) for k in ASSIST_FEATURES if k in f}
     done = np.zeros(n, dtype=bool)
     done[-1] = True
     return {
@@ -114,13 +164,12 @@ def episode_frames(episode: Episode) -> dict[str, np.ndarray]:
         ENVIRONMENT: np.asarray(f["environment_state"], dtype=np.float32).reshape(n, -1),
         CONTACT: stack([f"follower.{s}_joint.tau_ext" for s in SIDES]),
         LEADER_TORQUE: stack([f"leader_torque.{s}_joint.effort" for s in SIDES]),
-        ACTION: stack(
-            [k for s in SIDES for k in (f"action.{s}_joint.vel", f"action.{s}_gripper.pos")]
-        ),
+        ACTION: stack([f"action.{s}_{k}" for s in SIDES for k in ACTION_PARTS]),
         REWARD: np.full(n, reward, dtype=np.float32),
         DONE: done,
         SUCCESS: done & episode.outcome.success,
         "timestamp": np.asarray(f["timestamp"], dtype=np.float32),
+        **assist,
     }
 
 

@@ -49,7 +49,8 @@ class Normalizer(nn.Module):
         return (s - self.obs_mean) / self.obs_std
 
     def act(self, a: torch.Tensor) -> torch.Tensor:
-        """Action in box units: ``[low, high] -> [-1, 1]``."""
+        """Action in box units: ``[low, high] -> [-1, 1]`` (clipped to the box)."""
+        a = torch.maximum(torch.minimum(a, self.act_high), self.act_low)
         return 2.0 * (a - self.act_low) / (self.act_high - self.act_low) - 1.0
 
     def unact(self, u: torch.Tensor) -> torch.Tensor:

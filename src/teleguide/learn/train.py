@@ -175,7 +175,16 @@ def train(
     progress: bool = True,
 ) -> dict:
     """Train, calibrate, save the checkpoint in ``out_dir`` and return its metrics."""
-    torch.set_flush_denormal(True)  # saturated tanh heads otherwise slow every update
+    # Saturated tanh heads make denormal floats that slow every update 2-5x; flushing
+    # them is processor-wide state, so it is switched back off afterwards.
+    torch.set_flush_denormal(True)
+    try:
+        return _train(dataset_dir, out_dir, config, labels, progress)
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def _train(dataset_dir, out_dir, config: LearnConfig, labels, progress: bool) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     dataset = load_dataset(dataset_dir, labels=labels)

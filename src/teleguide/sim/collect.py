@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from teleguide.data.schema import episode_frames, episode_record, features
 from teleguide.data.writer import DatasetWriter
-from teleguide.sim.rollout import BASELINE_METHODS, Episode, run_episode
+from teleguide.sim.rollout import ASSIST_METHODS, METHODS, Episode, run_episode
 from teleguide.sim.tasks import TASKS, get_task
 from teleguide.teleop.session import SessionConfig
 
@@ -38,21 +38,22 @@ class CollectConfig:
     seed: int = 0
     out: Path = Path("runs/collect")
     workers: int = 1
+    model: Path | None = None  # checkpoint for the assisted methods (ours, ablations)
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
             raise KeyError(f"unknown task {self.task!r}; expected one of {sorted(TASKS)}")
-        if self.method not in BASELINE_METHODS:
-            raise KeyError(f"unknown method {self.method!r}; expected one of {BASELINE_METHODS}")
+        if self.method not in METHODS:
+            raise KeyError(f"unknown method {self.method!r}; expected one of {METHODS}")
         if self.operators not in SKILL_CHOICES:
             raise KeyError(f"unknown operators {self.operators!r}; expected {SKILL_CHOICES}")
         if self.episodes < 1 or self.workers < 1:
             raise ValueError("episodes and workers must be >= 1")
 
 
-def _run(args: tuple[str, str, str, int]) -> tuple[int, dict[str, np.ndarray], dict]:
-    task, method, operators, seed = args
-    episode: Episode = run_episode(task, method, operators, seed)
+def _run(args: tuple[str, str, str, int, Path | None]) -> tuple[int, dict[str, np.ndarray], dict]:
+    task, method, operators, seed, model = args
+    episode: Episode = run_episode(task, method, operators, seed, model=model)
     return seed, episode_frames(episode), episode_record(episode, operators)
 
 
@@ -81,12 +82,13 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     out = Path(config.out)
     task = get_task(config.task)
     fps = round(1.0 / SessionConfig().policy_dt)
-    writer = DatasetWriter(out, fps, features(task.feature_names()))
+    assisted = config.method in ASSIST_METHODS
+    writer = DatasetWriter(out, fps, features(task.feature_names(), assisted=assisted))
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
     jobs = [
-        job
+        (*key, config.model)
         for i in range(config.episodes)
-        if (job := (config.task, config.method, config.operators, config.seed + i)) not in done
+        if (key := (config.task, config.method, config.operators, config.seed + i)) not in done
     ]
     bar = tqdm(
         total=config.episodes,

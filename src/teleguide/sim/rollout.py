@@ -8,11 +8,15 @@ the same under every method.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from teleguide.assist.guidance import Guidance, GuidanceConfig
+from teleguide.data.schema import ASSIST_FEATURES, action_slices, action_vector, observation_vector
+from teleguide.learn.export import NumpyModel
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import PlatformConfig, SimPlatform, make_sim_session
@@ -22,12 +26,24 @@ from teleguide.sim.scene import SIDES, SceneConfig, build_follower_scene
 from teleguide.sim.tasks import get_task
 from teleguide.sim.tasks.base import DOWN_Y, Task
 from teleguide.teleop.intent import IntentTeleoperator, VRConfig
-from teleguide.teleop.methods import TeleopMethod
+from teleguide.teleop.methods import Blend, Guided, TeleopMethod
 from teleguide.teleop.session import Session, SessionConfig
 
 LEADER_METHODS = ("gello", "factr")
 INTENT_METHODS = ("human", "vr")
 BASELINE_METHODS = ("human", "gello", "vr", "factr")
+# Assisted methods: the base leader method under them, and the fixed intensity if any.
+# ours_no_cql and ours_no_aux are ours with a model trained with alpha = 0 or
+# lambda_fail = 0: which model is the caller's choice.
+ASSIST_METHODS = {
+    "ours": ("factr", None),
+    "ours_no_cql": ("factr", None),
+    "ours_no_aux": ("factr", None),
+    "ours_const_g": ("factr", 0.5),
+    "ours_no_ff": ("gello", None),
+    "blend": ("factr", None),
+}
+METHODS = BASELINE_METHODS + tuple(ASSIST_METHODS)
 OBSERVE_PERIOD = 0.02  # s, the operator's eyes (a 50 Hz camera feed)
 TRIGGER_SQUEEZE = 0.2  # Nm on the trigger for a full squeeze
 
@@ -96,10 +112,13 @@ def run_episode(
     scene: SceneConfig = SceneConfig(),
     limits: SafetyLimits = SafetyLimits(),
     vr: VRConfig = VRConfig(),
+    model: Path | str | None = None,
+    guidance: GuidanceConfig = GuidanceConfig(),
 ) -> Episode:
-    """Run one episode to success, failure or time-out."""
-    if method not in BASELINE_METHODS:
-        raise KeyError(f"unknown method {method!r}; expected one of {BASELINE_METHODS}")
+    """Run one episode to success, failure or time-out; assisted methods read the
+    checkpoint directory ``model`` (no model: they render no guidance)."""
+    if method not in METHODS:
+        raise KeyError(f"unknown method {method!r}; expected one of {METHODS}")
     task = get_task(task_name, scene)
     platform = _platform(task, scene)
     rngs = episode_rngs(seed)
@@ -109,7 +128,9 @@ def run_episode(
     platform.contact.update(platform.data)
     params = sample_operator(skill, int(rngs["operator"].integers(2**31)))
 
-    session = _session(platform, method, vr, rngs["device"])
+    session = _session(platform, method, vr, rngs["device"], model, guidance)
+    guided = session.method if isinstance(session.method, Guided) else None
+    assist_log: dict[str, list] = {k: [] for k in ASSIST_FEATURES}
     kin = ArmKinematics(scene.follower)
     progress: dict[str, int] = {}
     script = task.script()
@@ -149,6 +170,23 @@ def run_episode(
 
     def policy_hook(frame):
         features.append(task.features(platform.model, platform.data))
+        if guided is not None:
+            # a_tele: the operator's mean command over the period just ended.
+            last = session.frames[-2] if len(session.frames) > 1 else frame
+            obs = observation_vector(frame.leader, frame.follower, features[-1])
+            out = guided.policy_tick(frame.t, obs, action_vector(last.command))
+            for key, value in zip(
+                ASSIST_FEATURES,
+                (
+                    out.q_norm,
+                    out.g,
+                    out.a_assist,
+                    np.concatenate([out.dq_des[s] for s in SIDES]),
+                    np.concatenate([guided.guidance.tau[s] for s in SIDES]),
+                ),
+                strict=True,
+            ):
+                assist_log[key].append(np.array(value, dtype=float))
         return monitor.check(frame.t, platform.data) is not None
 
     session.servo_hooks.append(operator_hook)
@@ -156,10 +194,46 @@ def run_episode(
     session.run(task.time_limit + 0.5)
     outcome = monitor.outcome or Outcome(False, "timeout", session.t, session.t)
     frames = _stack(session, features)
+    if guided is not None:
+        n = len(frames["timestamp"])
+        frames.update({k: np.array(v[:n]) for k, v in assist_log.items()})
     return Episode(task.name, method, params.skill, seed, params, outcome, frames)
 
 
-def _session(platform: SimPlatform, method: str, vr: VRConfig, rng) -> Session:
+_MODELS: dict[str, NumpyModel] = {}
+
+
+def _load_model(path: Path | str | None) -> NumpyModel | None:
+    if path is None:
+        return None
+    key = str(Path(path).resolve())
+    if key not in _MODELS:
+        _MODELS[key] = NumpyModel.load(path)
+    return _MODELS[key]
+
+
+def _session(
+    platform: SimPlatform,
+    method: str,
+    vr: VRConfig,
+    rng,
+    model=None,
+    guidance: GuidanceConfig = GuidanceConfig(),
+) -> Session:
+    if method in ASSIST_METHODS:
+        base, fixed_g = ASSIST_METHODS[method]
+        session = make_sim_session(base, platform=platform)[1]
+        config = replace(
+            guidance,
+            dt_pi=session.config.policy_dt,
+            dt_s=platform.dt,
+            fixed_g=fixed_g if fixed_g is not None else guidance.fixed_g,
+        )
+        gains = {s: platform.couplings[s].gain for s in SIDES}
+        engine = Guidance(_load_model(model), config, action_slices(), gains)
+        kind = Blend if method == "blend" else Guided
+        session.method = kind(session.method, engine, platform.dt, name=method)
+        return session
     if method in LEADER_METHODS:
         return make_sim_session(method, platform=platform)[1]
     q_home = {s: platform.couplings[s].to_leader(XARM7_HOME) for s in SIDES}

@@ -38,6 +38,10 @@ class TeleopMethod:
         for side in SIDES:
             out[f"{side}_joint.effort"][:] = 0.0
 
+    def adjust_command(self, command: dict[str, np.ndarray]) -> None:
+        """Change the follower command in place before it is sent (none by default: the
+        command is the operator's, through the leader)."""
+
 
 class Gello(TeleopMethod):
     """Unilateral joint copy with a gravity-compensated leader (GELLO-style)."""
@@ -110,6 +114,60 @@ class Factr(Gello):
                 effort = out[effort_key]
                 effort -= self.config.k_ff * self.couplings[side].torque_to_leader(shrunk)
                 effort -= self.config.contact_damping * leader[vel]
+
+
+class Guided(TeleopMethod):
+    """A base method (``factr`` for Ours-LF, ``gello`` for the no-force-feedback
+    ablation) plus value-guided impedance torque on the leaders. The follower command
+    still comes from the leader: assistance acts only through the leader's impedance.
+
+    The policy tick (:meth:`policy_tick`) is driven by whoever has the task features
+    (the rollout); this servo-side clock counts the servo ticks.
+    """
+
+    def __init__(self, base: TeleopMethod, guidance, servo_dt: float, name: str = "ours"):
+        self.base, self.guidance, self.servo_dt, self.name = base, guidance, servo_dt, name
+        self.ticks = 0
+        self._vel = {s: f"{s}_joint.vel" for s in SIDES}
+
+    @property
+    def t(self) -> float:
+        """Time of the current servo tick."""
+        return self.ticks * self.servo_dt
+
+    def policy_tick(self, t: float, observation: np.ndarray, a_tele: np.ndarray):
+        """See :meth:`teleguide.assist.guidance.Guidance.policy_tick`."""
+        return self.guidance.policy_tick(t, observation, a_tele)
+
+    def leader_torque(self, leader, follower, out) -> None:
+        """The base method's torque plus the guidance torque."""
+        self.base.leader_torque(leader, follower, out)
+        tau = self.guidance.servo_tick(self.t, {s: leader[k] for s, k in self._vel.items()})
+        for side in SIDES:
+            out[f"{side}_joint.effort"] += tau[side]
+        self.ticks += 1
+
+
+class Blend(Guided):
+    """Direct command blending ``a = (1 - g) a_tele + g a_assist`` (no guidance torque):
+    the baseline the paper's impedance rendering is meant to improve on."""
+
+    def leader_torque(self, leader, follower, out) -> None:
+        """The base method's torque only; the guidance clock and filter still run."""
+        self.base.leader_torque(leader, follower, out)
+        self.guidance.servo_tick(self.t, {s: leader[k] for s, k in self._vel.items()})
+        self.ticks += 1
+
+    def adjust_command(self, command) -> None:
+        """Blend each arm's velocity command toward the actor's."""
+        g = self.guidance.g_filtered
+        out = self.guidance.output
+        if g <= 0.0 or not np.isfinite(out.a_assist).all():
+            return
+        for side in SIDES:
+            v = command[f"{side}_joint.vel"]
+            v *= 1.0 - g
+            v += g * out.a_assist[self.guidance.slices[side]]
 
 
 METHODS = ("passive", "gello", "factr")

@@ -137,6 +137,7 @@ class Session:
         for vel, total in self._period_sum.items():
             total += command[vel]
         self._period_ticks += 1
+        self.method.adjust_command(command)  # after recording: frames keep the operator's
         sent = self.robot.send_action(command)
         dt = self.config.servo_dt
         for side, _, vel, _ in _KEYS:

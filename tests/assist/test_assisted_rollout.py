@@ -1,0 +1,51 @@
+"""Assisted methods in closed loop: they run, log what the assistance did, and collect
+into a dataset with the assist features."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from teleguide.assist.guidance import GuidanceConfig
+from teleguide.data.reader import load_dataset
+from teleguide.sim.collect import CollectConfig, collect
+from teleguide.sim.rollout import ASSIST_METHODS, run_episode
+
+
+@pytest.mark.parametrize("method", ["ours", "ours_const_g", "ours_no_ff", "blend"])
+def test_assisted_episode_logs_the_assistance(tiny_model, method):
+    episode = run_episode("peg_insert", method, "novice", 3, model=tiny_model)
+    f = episode.frames
+    n = len(f["timestamp"])
+    shapes = {"assist.q_norm": (n,), "assist.g": (n,), "assist.a_assist": (n, 16),
+              "assist.dq_des": (n, 14), "assist.tau_guide": (n, 14)}
+    for key, shape in shapes.items():
+        assert f[key].shape == shape, key
+        assert np.isfinite(f[key]).all(), key
+    assert ((f["assist.g"] >= 0) & (f["assist.g"] <= 1)).all()
+    assert np.abs(f["assist.tau_guide"]).max() <= GuidanceConfig().tau_max
+    step = GuidanceConfig().dq_max / GuidanceConfig().dt_pi
+    assert np.abs(f["assist.dq_des"]).max() <= step + 1e-9
+    if method == "ours_const_g":
+        assert set(f["assist.g"]) == {ASSIST_METHODS[method][1]}
+    if method == "blend":
+        assert np.abs(f["assist.tau_guide"]).max() > 0  # computed, though never rendered
+        assert np.abs(f["leader_torque.left_joint.effort"]).max() < 1.5
+
+
+def test_without_a_model_assisted_is_factr(tiny_model):
+    plain = run_episode("peg_insert", "factr", "intermediate", 2)
+    unguided = run_episode("peg_insert", "ours", "intermediate", 2, model=None)
+    np.testing.assert_array_equal(plain.frames["leader.left_joint.pos"],
+                                  unguided.frames["leader.left_joint.pos"])
+    assert not unguided.frames["assist.tau_guide"].any()
+
+
+def test_collecting_assisted_episodes_keeps_the_assist_features(tiny_model, tmp_path):
+    config = CollectConfig("peg_insert", "ours", episodes=1, operators="novice", seed=3,
+                           out=tmp_path, model=tiny_model)
+    collect(config, progress=False)
+    dataset = load_dataset(tmp_path)
+    frames = dataset.episode(0)
+    assert frames["assist.a_assist"].shape[1] == 16
+    assert frames["assist.g"].ndim == 1 and len(frames["assist.g"]) == dataset.num_frames
