@@ -60,7 +60,7 @@ def main(calls: int = 10_000) -> None:
         return guidance.policy_tick(t, obs, action_vector(command))
 
     policy, servo = np.empty(calls), np.empty(calls)
-    for i in range(200):  # warm-up
+    for _ in range(200):  # warm-up
         policy_tick(0.0)
         guidance.servo_tick(0.0, dq)
     for i in range(calls):
