@@ -58,7 +58,15 @@ def tiny_model(collected, tmp_path_factory):
     from teleguide.learn.train import train
 
     out = tmp_path_factory.mktemp("tiny_model")
-    config = LearnConfig(hidden=32, depth=2, n_uniform=2, n_perturbed=2, batch_size=64,
-                         steps=30, save_every=30, heldout_fraction=0.34)
+    config = LearnConfig(
+        hidden=32,
+        depth=2,
+        n_uniform=2,
+        n_perturbed=2,
+        batch_size=64,
+        steps=30,
+        save_every=30,
+        heldout_fraction=0.34,
+    )
     train(collected, out, config, progress=False)
     return out

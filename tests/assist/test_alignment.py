@@ -56,8 +56,9 @@ def _distance_after(model, seconds=1.5) -> tuple[float, float]:
     def distance():
         q = platform.teleoperator().get_action()
         return sum(
-            float(np.linalg.norm(platform.couplings[s].to_follower(q[f"{s}_joint.pos"])
-                                 - ALIGNED[s]))
+            float(
+                np.linalg.norm(platform.couplings[s].to_follower(q[f"{s}_joint.pos"]) - ALIGNED[s])
+            )
             for s in ("left", "right")
         )
 
@@ -69,7 +70,9 @@ def _distance_after(model, seconds=1.5) -> tuple[float, float]:
 def test_leader_moves_toward_the_aligned_pose_under_guidance_only():
     before, guided = _distance_after(TowardAligned())
     _, unguided = _distance_after(None)
-    print(f"distance to the aligned pose: start {before:.3f}, guided {guided:.3f}, "
-          f"unguided {unguided:.3f} rad")
+    print(
+        f"distance to the aligned pose: start {before:.3f}, guided {guided:.3f}, "
+        f"unguided {unguided:.3f} rad"
+    )
     assert guided < 0.5 * before
     assert abs(unguided - before) < 0.05 * before

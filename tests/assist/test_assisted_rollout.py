@@ -17,8 +17,13 @@ def test_assisted_episode_logs_the_assistance(tiny_model, method):
     episode = run_episode("peg_insert", method, "novice", 3, model=tiny_model)
     f = episode.frames
     n = len(f["timestamp"])
-    shapes = {"assist.q_norm": (n,), "assist.g": (n,), "assist.a_assist": (n, 16),
-              "assist.dq_des": (n, 14), "assist.tau_guide": (n, 14)}
+    shapes = {
+        "assist.q_norm": (n,),
+        "assist.g": (n,),
+        "assist.a_assist": (n, 16),
+        "assist.dq_des": (n, 14),
+        "assist.tau_guide": (n, 14),
+    }
     for key, shape in shapes.items():
         assert f[key].shape == shape, key
         assert np.isfinite(f[key]).all(), key
@@ -36,14 +41,16 @@ def test_assisted_episode_logs_the_assistance(tiny_model, method):
 def test_without_a_model_assisted_is_factr(tiny_model):
     plain = run_episode("peg_insert", "factr", "intermediate", 2)
     unguided = run_episode("peg_insert", "ours", "intermediate", 2, model=None)
-    np.testing.assert_array_equal(plain.frames["leader.left_joint.pos"],
-                                  unguided.frames["leader.left_joint.pos"])
+    np.testing.assert_array_equal(
+        plain.frames["leader.left_joint.pos"], unguided.frames["leader.left_joint.pos"]
+    )
     assert not unguided.frames["assist.tau_guide"].any()
 
 
 def test_collecting_assisted_episodes_keeps_the_assist_features(tiny_model, tmp_path):
-    config = CollectConfig("peg_insert", "ours", episodes=1, operators="novice", seed=3,
-                           out=tmp_path, model=tiny_model)
+    config = CollectConfig(
+        "peg_insert", "ours", episodes=1, operators="novice", seed=3, out=tmp_path, model=tiny_model
+    )
     collect(config, progress=False)
     dataset = load_dataset(tmp_path)
     frames = dataset.episode(0)

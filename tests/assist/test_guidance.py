@@ -88,8 +88,9 @@ def test_torque_is_bounded_and_rate_limited(config, q_norm, action, dq):
     q_norm=anything,
     dq=st.lists(anything, min_size=14, max_size=14),
 )
-def test_non_finite_anything_gives_finite_torque_that_decays_to_zero(obs, a_tele, action,
-                                                                     q_norm, dq):
+def test_non_finite_anything_gives_finite_torque_that_decays_to_zero(
+    obs, a_tele, action, q_norm, dq
+):
     config = GuidanceConfig()
     g = Guidance(StubModel(0.0, np.full(16, 0.5)), config, SLICES, GAINS)
     g.policy_tick(0.0, np.zeros(10), np.zeros(16))
@@ -97,9 +98,13 @@ def test_non_finite_anything_gives_finite_torque_that_decays_to_zero(obs, a_tele
     g.model = StubModel(q_norm, action)
     g.policy_tick(0.04, np.array(obs), np.array(a_tele))
     dq = np.reshape(dq, (2, 7))
-    broken = not (np.isfinite(obs).all() and np.isfinite(a_tele).all()
-                  and np.isfinite(action).all() and math.isfinite(q_norm)
-                  and np.isfinite(dq).all())
+    broken = not (
+        np.isfinite(obs).all()
+        and np.isfinite(a_tele).all()
+        and np.isfinite(action).all()
+        and math.isfinite(q_norm)
+        and np.isfinite(dq).all()
+    )
     taus = _run(g, 200, [dq], t0=0.04)
     assert np.isfinite(taus).all()
     assert np.abs(taus).max() <= config.tau_max

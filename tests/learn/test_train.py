@@ -72,3 +72,41 @@ def test_resume_continues_exactly(collected, tmp_path):
     log = (tmp_path / "resumed" / "losses.csv").read_text().splitlines()
     steps = [int(r["step"]) for r in csv.DictReader(log)]
     assert steps == [5, 10, 15, 20]
+
+
+def test_cli_train_prints_the_metrics(collected, tmp_path, monkeypatch, capsys):
+    from teleguide.cli import main
+
+    argv = [
+        "teleguide",
+        "train",
+        "--dataset",
+        str(collected),
+        "--out",
+        str(tmp_path / "m"),
+        "--steps",
+        "4",
+        "--hidden",
+        "16",
+        "--depth",
+        "1",
+        "--batch-size",
+        "32",
+        "--n-uniform",
+        "1",
+        "--n-perturbed",
+        "1",
+        "--heldout-fraction",
+        "0.34",
+    ]
+    monkeypatch.setattr("sys.argv", argv)
+    main()
+    printed = json.loads(capsys.readouterr().out)
+    assert set(printed) == {
+        "auroc_q",
+        "auroc_aux",
+        "lead_time_median_s",
+        "false_alarm_rate",
+        "heldout_episodes",
+    }
+    assert (tmp_path / "m" / "model.safetensors").exists()
