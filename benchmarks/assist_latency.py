@@ -40,18 +40,30 @@ def main(calls: int = 10_000) -> None:
     model = Model(obs_dim, act_dim, config.hidden, config.depth, config.q_bound)
     model.norm.fit(torch.randn(1000, obs_dim), torch.randn(1000, act_dim))
     with tempfile.TemporaryDirectory() as tmp:
-        checkpoint.save(tmp, model, checkpoint.model_info(config, obs_dim, act_dim),
-                        Calibration(-10.0, 10.0, 0.5))
+        checkpoint.save(
+            tmp,
+            model,
+            checkpoint.model_info(config, obs_dim, act_dim),
+            Calibration(-10.0, 10.0, 0.5),
+        )
         bundle = NumpyModel.load(tmp)
     guidance = Guidance(bundle, GuidanceConfig(), action_slices(), {s: np.ones(7) for s in SIDES})
     rng = np.random.default_rng(0)
-    leader = {f"{s}_{k}": rng.normal(size=n) for s in SIDES
-              for k, n in (("joint.pos", 7), ("joint.vel", 7), ("gripper.pos", 1))}
-    follower = {f"{s}_{k}": rng.normal(size=n) for s in SIDES
-                for k, n in (("joint.pos", 7), ("joint.vel", 7), ("gripper.pos", 1),
-                             ("joint.tau_ext", 7))}
-    command = {f"{s}_{k}": rng.normal(size=n) for s in SIDES
-               for k, n in (("joint.vel", 7), ("gripper.pos", 1))}
+    leader = {
+        f"{s}_{k}": rng.normal(size=n)
+        for s in SIDES
+        for k, n in (("joint.pos", 7), ("joint.vel", 7), ("gripper.pos", 1))
+    }
+    follower = {
+        f"{s}_{k}": rng.normal(size=n)
+        for s in SIDES
+        for k, n in (("joint.pos", 7), ("joint.vel", 7), ("gripper.pos", 1), ("joint.tau_ext", 7))
+    }
+    command = {
+        f"{s}_{k}": rng.normal(size=n)
+        for s in SIDES
+        for k, n in (("joint.vel", 7), ("gripper.pos", 1))
+    }
     environment = rng.normal(size=env_dim)
     dq = {s: rng.normal(size=7) * 0.1 for s in SIDES}
 

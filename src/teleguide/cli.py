@@ -1,4 +1,5 @@
-"""One command line: ``teleguide demo | teleop | tasks | collect | inspect | train``."""
+"""One command line: ``teleguide demo | teleop | tasks | collect | inspect | train |
+evaluate``."""
 
 from __future__ import annotations
 
@@ -13,11 +14,64 @@ from teleguide.learn.config import LearnConfig
 from teleguide.teleop.methods import METHODS
 
 
-def demo(task: str = "cup_handover", trials: int = 6, workers: int = 2) -> None:
-    """Run the demo on the simulated default and print its tables."""
-    from teleguide.demo import run_demo
+def demo(
+    out: Path = Path("runs/demo"),
+    episodes: int = 80,
+    trials: int = 10,
+    steps: int = 2000,
+    workers: int = 2,
+) -> None:
+    """The whole pipeline on the simulated default for two tasks: collect (mixed
+    operators, factr), train, evaluate every method on held-out operators, print the
+    table. ``make demo`` runs it."""
+    from teleguide.demo import press_table
+    from teleguide.eval.pipeline import PipelineConfig, run_pipeline
 
-    run_demo(task=task, trials=trials, workers=workers)
+    press_table(("gello", "factr"))
+    base = PipelineConfig()
+    learn = LearnConfig(**{**base.learn.__dict__, "steps": steps})
+    run_pipeline(
+        PipelineConfig(episodes=episodes, trials=trials, learn=learn, out=out, workers=workers)
+    )
+
+
+def evaluate(
+    tasks: str = "pen_uncap,cup_handover",
+    methods: str = "human,gello,vr,factr,ours",
+    trials: int = 10,
+    models: Path | None = None,
+    seed: int = 100_000,
+    out: Path = Path("runs/evaluate"),
+    workers: int = 2,
+    protocol: str = "quick",
+) -> None:
+    """Every task x method x trial with held-out operators (resumable); writes
+    results.json, table.md/.csv/.tex, the figures and report.md. ``--protocol paper``:
+    every task, 40 trials per task and method."""
+    from teleguide.eval.pipeline import paper_protocol
+    from teleguide.eval.protocol import EvalConfig
+    from teleguide.eval.protocol import evaluate as run
+    from teleguide.eval.report import markdown_table, write_report
+
+    if protocol not in ("quick", "paper"):
+        raise SystemExit(f"unknown protocol {protocol!r}; expected quick or paper")
+    try:
+        config = EvalConfig(
+            tuple(tasks.split(",")),
+            tuple(methods.split(",")),
+            trials,
+            models,
+            seed,
+            out=out,
+            workers=workers,
+        )
+        if protocol == "paper":
+            config = paper_protocol(config)
+        trials_run = run(config)
+    except (KeyError, ValueError, FileNotFoundError) as error:
+        raise SystemExit(f"error: {error}") from None
+    data = write_report(config, trials_run)
+    print(markdown_table(data["results"], list(config.tasks), list(config.methods)))
 
 
 def teleop(
@@ -126,6 +180,7 @@ def main() -> None:
             "collect": collect,
             "inspect": inspect,
             "train": train,
+            "evaluate": evaluate,
         }
     )
 

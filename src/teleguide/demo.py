@@ -1,9 +1,9 @@
-"""The demo on the simulated platform.
+"""The press demo: force feedback on the simulated platform, side by side.
 
-First a hand on the left leader presses the follower's gripper onto a block, past its
-top (a depth misjudgement), through a finite stiffness, once per leader method, so the
-effect of force feedback on contact torque and on the leader shows side by side. Then
-every baseline method runs the same novice operators on one task.
+A hand on the left leader presses the follower's gripper onto a block, past its top (a
+depth misjudgement), through a finite stiffness, once per leader method, so the effect
+of force feedback on contact torque and on the leader shows side by side. ``teleguide
+demo`` prints it before running the whole pipeline (:mod:`teleguide.eval.pipeline`).
 """
 
 from __future__ import annotations
@@ -103,26 +103,6 @@ def _gravity(session) -> np.ndarray:
     tick), so the feedback shows on its own; zero for a method without compensation."""
     gravity = getattr(session.method, "gravity", None)
     return np.zeros(7) if gravity is None else gravity.out["left"]
-
-
-def run_demo(
-    methods: tuple[str, ...] = ("gello", "factr"),
-    task: str = "cup_handover",
-    trials: int = 6,
-    workers: int = 2,
-) -> list[PressResult]:
-    """The press for each leader method, then every baseline method on one task with the
-    same novice operators; prints both tables."""
-    results = press_table(methods)
-    from teleguide.sim.compare import compare, estops_by_method, outcome_table
-    from teleguide.sim.rollout import BASELINE_METHODS
-
-    print(f"\n{task}: {trials} novice trials per method, same operators and start states")
-    trials_run = compare([task], list(BASELINE_METHODS), ["novice"], trials, workers=workers)
-    print(outcome_table(trials_run))
-    stops = estops_by_method(trials_run)
-    print("emergency stops: " + ", ".join(f"{m} {n}" for m, n in stops.items()))
-    return results
 
 
 def press_table(methods: tuple[str, ...]) -> list[PressResult]:

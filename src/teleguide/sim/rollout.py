@@ -59,6 +59,9 @@ class Episode:
     operator: OperatorParams
     outcome: Outcome
     frames: dict[str, np.ndarray] = field(repr=False)  # key -> (T, ...) arrays
+    # Integral of |tau_hand|^2 over the episode (Nm^2 s), a workload proxy; NaN for the
+    # methods without a leader (nothing is held).
+    operator_effort: float = float("nan")
 
     def summary(self) -> dict:
         """JSON-ready identity and outcome."""
@@ -144,6 +147,7 @@ def run_episode(
     monitor = Monitor(task, platform.model, scene, limits)
     observe_every = max(1, round(OBSERVE_PERIOD / platform.dt))
     tick = {"n": 0}
+    effort = {"sum": 0.0}  # sum over servo ticks of |tau_hand|^2, both hands
     teleop = session.teleop
     is_intent = isinstance(teleop, IntentTeleoperator)
     features: list[np.ndarray] = []
@@ -166,6 +170,7 @@ def run_episode(
             else:
                 tau, grip = operators[s].hand_torque(t, q_l, dq_l)
                 teleop.set_hand_torque(s, tau, TRIGGER_SQUEEZE * grip)
+                effort["sum"] += float(tau @ tau)
         monitor.check_safety(t, {s: follower[k] for s, k in tau_keys}, platform.data)
 
     def policy_hook(frame):
@@ -197,7 +202,8 @@ def run_episode(
     if guided is not None:
         n = len(frames["timestamp"])
         frames.update({k: np.array(v[:n]) for k, v in assist_log.items()})
-    return Episode(task.name, method, params.skill, seed, params, outcome, frames)
+    hand_effort = float("nan") if is_intent else effort["sum"] * platform.dt
+    return Episode(task.name, method, params.skill, seed, params, outcome, frames, hand_effort)
 
 
 _MODELS: dict[str, NumpyModel] = {}

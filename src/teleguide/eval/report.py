@@ -1,0 +1,211 @@
+"""The result report: results.json, the paper's Table I (Markdown, CSV, LaTeX), the
+completion-time and success-rate figures, and report.md tying them together."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections import Counter
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from teleguide.eval.protocol import EvalConfig, TrialRecord
+
+
+def _mean(values: list[float]) -> float:
+    values = [v for v in values if np.isfinite(v)]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def aggregate(trials: list[TrialRecord]) -> dict:
+    """Per task and method: success, time over successes, e-stops, causes, assistance
+    statistics and operator effort; plus every trial's record."""
+    results: dict[str, dict[str, dict]] = {}
+    groups = dict.fromkeys((r.task, r.method) for r in trials)
+    for task, method in groups:
+        rows = [r for r in trials if (r.task, r.method) == (task, method)]
+        times = [r.time_s for r in rows if r.success]
+        results.setdefault(task, {})[method] = {
+            "trials": len(rows),
+            "successes": len(times),
+            "success_rate": len(times) / len(rows),
+            "time_mean_s": float(np.mean(times)) if times else float("nan"),
+            "time_std_s": float(np.std(times)) if times else float("nan"),
+            "estops": sum(r.estop for r in rows),
+            "causes": dict(Counter(r.cause for r in rows if not r.success).most_common()),
+            "mean_g": _mean([r.mean_g for r in rows]),
+            "frac_g_above_0_5": _mean([r.frac_g_above_0_5 for r in rows]),
+            "mean_abs_a_minus_a_tele": _mean([r.mean_abs_a_minus_a_tele for r in rows]),
+            "operator_effort": _mean([r.operator_effort for r in rows]),
+        }
+    return {"results": results, "trials": [asdict(r) for r in trials]}
+
+
+def _cell_time(entry: dict) -> str:
+    if not entry["successes"]:
+        return "-"
+    return f"{entry['time_mean_s']:.1f} ± {entry['time_std_s']:.1f}"
+
+
+def table_rows(results: dict, tasks: list[str], methods: list[str]) -> list[list[str]]:
+    """Table I: a row per method; per task the completion time (s, mean ± std over
+    successes) and the success count."""
+    rows = []
+    for method in methods:
+        row = [method]
+        for task in tasks:
+            entry = results[task][method]
+            row += [_cell_time(entry), f"{entry['successes']}/{entry['trials']}"]
+        rows.append(row)
+    return rows
+
+
+def markdown_table(results: dict, tasks: list[str], methods: list[str]) -> str:
+    """Table I in Markdown."""
+    header = ["method", *[f"{t} {c}" for t in tasks for c in ("time (s)", "success")]]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in table_rows(results, tasks, methods)]
+    return "\n".join(lines)
+
+
+def csv_table(results: dict, tasks: list[str], methods: list[str]) -> str:
+    """Table I as CSV (numbers, not formatted cells)."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(
+        [
+            "method",
+            *[
+                f"{t}_{c}"
+                for t in tasks
+                for c in ("time_mean_s", "time_std_s", "successes", "trials")
+            ],
+        ]
+    )
+    for method in methods:
+        row = [method]
+        for task in tasks:
+            e = results[task][method]
+            row += [
+                f"{e['time_mean_s']:.3f}",
+                f"{e['time_std_s']:.3f}",
+                e["successes"],
+                e["trials"],
+            ]
+        writer.writerow(row)
+    return buffer.getvalue()
+
+
+def latex_table(results: dict, tasks: list[str], methods: list[str]) -> str:
+    """Table I as a LaTeX tabular (booktabs)."""
+    names = [t.replace("_", r"\_") for t in tasks]
+    lines = [
+        r"\begin{tabular}{l" + "cc" * len(tasks) + "}",
+        r"\toprule",
+        "Method & " + " & ".join(rf"\multicolumn{{2}}{{c}}{{{n}}}" for n in names) + r" \\",
+        " & " + " & ".join(["Time (s) & Success"] * len(tasks)) + r" \\",
+        r"\midrule",
+    ]
+    for row in table_rows(results, tasks, methods):
+        cells = [c.replace("±", r"$\pm$") for c in row]
+        cells[0] = cells[0].replace("_", r"\_")
+        lines.append(" & ".join(cells) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    return "\n".join(lines) + "\n"
+
+
+def figures(results: dict, tasks: list[str], methods: list[str], out: Path) -> None:
+    """Grouped bars: completion time with error bars, and success rate."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = np.arange(len(tasks))
+    width = 0.8 / len(methods)
+    for name, key, err, label in (
+        ("completion_time.png", "time_mean_s", "time_std_s", "completion time (s)"),
+        ("success_rate.png", "success_rate", None, "success rate"),
+    ):
+        fig, ax = plt.subplots(figsize=(max(6, 2.2 * len(tasks)), 3.8))
+        for k, method in enumerate(methods):
+            values = [results[t][method][key] for t in tasks]
+            errors = [results[t][method][err] for t in tasks] if err else None
+            ax.bar(
+                x + (k - (len(methods) - 1) / 2) * width,
+                np.nan_to_num(values),
+                width,
+                yerr=None if errors is None else np.nan_to_num(errors),
+                capsize=3,
+                label=method,
+            )
+        ax.set_xticks(x, tasks)
+        ax.set_ylabel(label)
+        if key == "success_rate":
+            ax.set_ylim(0, 1)
+        ax.legend(fontsize=8, ncol=min(len(methods), 5))
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+
+
+def write_report(config: EvalConfig, trials: list[TrialRecord]) -> dict:
+    """Write every report file into ``config.out``; returns results.json's content."""
+    out = Path(config.out)
+    tasks, methods = list(config.tasks), list(config.methods)
+    data = aggregate(trials)
+    results = data["results"]
+    (out / "results.json").write_text(json.dumps(data, indent=2) + "\n")
+    table = markdown_table(results, tasks, methods)
+    (out / "table.md").write_text(table + "\n")
+    (out / "table.csv").write_text(csv_table(results, tasks, methods))
+    (out / "table.tex").write_text(latex_table(results, tasks, methods))
+    figures(results, tasks, methods, out)
+
+    lines = [
+        "# Evaluation report",
+        "",
+        f"{config.trials} trials per task and method; operators "
+        f"{', '.join(config.skills)} (alternating), seeds {config.seed}-"
+        f"{config.seed + config.trials - 1}, the same operator and initial state for every "
+        "method in a trial.",
+        "",
+        "## Table I: completion time (mean ± std over successes) and success",
+        "",
+        table,
+        "",
+        "![completion time](completion_time.png) ![success rate](success_rate.png)",
+        "",
+        "## Beyond the paper",
+        "",
+        "| task | method | e-stops | mean g | time g > 0.5 | mean abs(a - a_tele) (rad/s) | "
+        "operator effort (Nm² s) | failure causes |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for task in tasks:
+        for method in methods:
+            e = results[task][method]
+            lines.append(
+                f"| {task} | {method} | {e['estops']} | {e['mean_g']:.2f} | "
+                f"{e['frac_g_above_0_5']:.0%} | {e['mean_abs_a_minus_a_tele']:.3f} | "
+                f"{e['operator_effort']:.1f} | {e['causes']} |"
+            )
+    if config.models is not None:
+        lines += [
+            "",
+            "## Critic on held-out episodes (from each model's metrics.json)",
+            "",
+            "| model | AUROC 1-Q~ | AUROC aux | lead time median (s) | false alarms |",
+            "|---|---|---|---|---|",
+        ]
+        for path in sorted(Path(config.models).glob("*/metrics.json")):
+            m = json.loads(path.read_text())
+            lines.append(
+                f"| {path.parent.name} | {m['auroc_q']:.3f} | {m['auroc_aux']:.3f} | "
+                f"{m['lead_time_median_s']:.2f} | {m['false_alarm_rate']:.2f} |"
+            )
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    return data

@@ -1,0 +1,107 @@
+"""The pipeline end to end at a tiny scale, the report files, and fair comparison."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from teleguide.eval.pipeline import PipelineConfig, run_pipeline
+from teleguide.eval.protocol import EvalConfig, evaluate
+from teleguide.learn.config import LearnConfig
+from teleguide.sim.rollout import run_episode
+
+METHODS = ("human", "gello", "vr", "factr", "ours")
+TASKS = ("peg_insert", "cup_handover")
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    learn = LearnConfig(
+        hidden=32,
+        depth=2,
+        n_uniform=2,
+        n_perturbed=2,
+        batch_size=64,
+        steps=10,
+        save_every=10,
+        heldout_fraction=0.34,
+    )
+    config = PipelineConfig(
+        tasks=TASKS, episodes=3, trials=2, methods=METHODS, learn=learn, out=out, workers=1
+    )
+    return out, run_pipeline(config, progress=False)
+
+
+def test_every_output_exists_and_parses(demo):
+    out, data = demo
+    ev = out / "evaluate"
+    results = json.loads((ev / "results.json").read_text())
+    assert results == json.loads(json.dumps(data))
+    for task in TASKS:
+        for method in METHODS:
+            entry = results["results"][task][method]
+            for key in (
+                "trials",
+                "successes",
+                "success_rate",
+                "time_mean_s",
+                "time_std_s",
+                "estops",
+                "causes",
+                "mean_g",
+                "frac_g_above_0_5",
+                "mean_abs_a_minus_a_tele",
+                "operator_effort",
+            ):
+                assert key in entry, key
+            assert entry["trials"] == 2
+    assert len(results["trials"]) == len(TASKS) * len(METHODS) * 2
+    table = (ev / "table.md").read_text().splitlines()
+    assert [row.split("|")[1].strip() for row in table[2:]] == list(METHODS)
+    rows = list(csv.reader((ev / "table.csv").read_text().splitlines()))
+    assert [r[0] for r in rows[1:]] == list(METHODS)
+    tex = (ev / "table.tex").read_text()
+    assert tex.startswith(r"\begin{tabular}") and tex.count(r"\\") == len(METHODS) + 2
+    for png in ("completion_time.png", "success_rate.png"):
+        assert (ev / png).read_bytes()[:4] == b"\x89PNG"
+    report = (ev / "report.md").read_text()
+    assert "Table I" in report and "AUROC" in report
+    assert results["results"]["peg_insert"]["ours"]["mean_g"] >= 0.0
+    assert np.isnan(results["results"]["peg_insert"]["vr"]["operator_effort"])
+
+
+def test_evaluation_resumes_without_rerunning(demo):
+    out, _ = demo
+    config = EvalConfig(TASKS, METHODS, 2, models=out / "models", out=out / "evaluate", workers=1)
+    log = out / "evaluate" / "trials.jsonl"
+    before = log.read_text()
+    again = evaluate(config, progress=False)
+    assert log.read_text() == before and len(again) == len(TASKS) * len(METHODS) * 2
+
+
+def test_same_trial_index_same_operator_and_start_for_every_method(demo):
+    out, data = demo
+    by_trial: dict[tuple[str, int], set] = {}
+    for r in data["trials"]:
+        by_trial.setdefault((r["task"], r["trial"]), set()).add((r["seed"], r["skill"]))
+    assert all(len(v) == 1 for v in by_trial.values())
+    ((seed, skill),) = by_trial[("peg_insert", 1)]
+    episodes = [
+        run_episode("peg_insert", m, skill, seed, model=out / "models" / "peg_insert")
+        for m in ("factr", "ours", "vr")
+    ]
+    first = [e.frames["environment_state"][0] for e in episodes]
+    for other in first[1:]:
+        np.testing.assert_array_equal(first[0], other)
+    assert episodes[0].operator == episodes[1].operator == episodes[2].operator
+
+
+def test_assisted_methods_need_models():
+    with pytest.raises(ValueError, match="need --models"):
+        EvalConfig(TASKS, ("factr", "ours"), 2)
+    with pytest.raises(KeyError):
+        EvalConfig(("laundry",), ("factr",), 2)
