@@ -97,6 +97,11 @@ class Guidance:
         self.model, self.config = model, config
         self.slices = dict(action_slices)
         self.inv_gain = {s: 1.0 / np.asarray(leader_gains[s], dtype=float) for s in SIDES}
+        # Both arms' joint-velocity entries of the action, and S^-1 dt_pi for them.
+        self._joints = np.concatenate(
+            [np.arange(self.slices[s].start, self.slices[s].stop) for s in SIDES]
+        )
+        self._step_gain = np.concatenate([self.inv_gain[s] for s in SIDES]) * config.dt_pi
         cal = getattr(model, "calibration", None)
         self.tau_g = (
             config.tau_g if config.tau_g is not None else (cal.tau if cal is not None else 0.5)
@@ -122,24 +127,27 @@ class Guidance:
             self.faults += 1
             self.output = out  # g = 0, dq_des = 0
             return out
-        q, _ = self.model.score(s[None], a[None])  # the model clips to its training range
-        a_assist = np.asarray(self.model.act(s[None]), dtype=float)[0]
-        q_norm = (
-            float(self.model.calibration.normalise(q)[0])
-            if hasattr(self.model, "calibration")
-            else float(q[0])
-        )
+        # The model clips its inputs to the training range; one fused pass when it can.
+        if hasattr(self.model, "evaluate"):
+            q, _, a_assist = self.model.evaluate(s[None], a[None], failure=False)
+        else:
+            q, _ = self.model.score(s[None], a[None])
+            a_assist = self.model.act(s[None])
+        a_assist = np.asarray(a_assist, dtype=float)[0]
+        calibration = getattr(self.model, "calibration", None)
+        q_norm = float(q[0]) if calibration is None else float(calibration.normalise(float(q[0])))
         if not (math.isfinite(q_norm) and np.isfinite(a_assist).all()):
             self.faults += 1
             self.output = out
             return out
         out.valid, out.q_norm, out.a_assist = True, q_norm, a_assist
         out.g = c.fixed_g if c.fixed_g is not None else intensity(q_norm, self.tau_g, c.kappa)
-        for i, side in enumerate(SIDES):
-            step = self.inv_gain[side] * a_assist[self.slices[side]] * c.dt_pi
-            np.clip(step, -c.dq_max, c.dq_max, out=step)
-            out.dq_des[side] = step / c.dt_pi
-            self._dq_des[i] = out.dq_des[side]
+        step = a_assist[self._joints] * self._step_gain  # S^-1 a_assist dt_pi, both arms
+        np.minimum(step, c.dq_max, out=step)
+        np.maximum(step, -c.dq_max, out=step)
+        step /= c.dt_pi
+        self._dq_des[:] = step.reshape(self._dq_des.shape)
+        out.dq_des = {side: step[7 * i : 7 * i + 7] for i, side in enumerate(SIDES)}
         self.output = out
         return out
 

@@ -125,19 +125,23 @@ STATE_PARTS = (  # (group, key suffix) of each observation.state block, per side
 ACTION_PARTS = ("joint.vel", "gripper.pos")
 
 
+_STATE_KEYS = [(g == "leader", f"{s}_{k}") for s in SIDES for g, k in STATE_PARTS]
+_ACTION_KEYS = [f"{s}_{k}" for s in SIDES for k in ACTION_PARTS]
+
+
 def observation_vector(
     leader: dict[str, np.ndarray], follower: dict[str, np.ndarray], environment: np.ndarray
 ) -> np.ndarray:
     """``observation.state`` then ``observation.environment_state`` of one instant, as
-    the learned model reads them (float32)."""
-    groups = {"leader": leader, "follower": follower}
-    parts = [np.ravel(groups[g][f"{s}_{k}"]) for s in SIDES for g, k in STATE_PARTS]
-    return np.concatenate([*parts, np.ravel(environment)]).astype(np.float32)
+    the learned model reads them (entries are 1-D arrays, as the interfaces give them)."""
+    parts = [(leader if is_leader else follower)[k] for is_leader, k in _STATE_KEYS]
+    parts.append(environment)
+    return np.concatenate(parts)
 
 
 def action_vector(command: dict[str, np.ndarray]) -> np.ndarray:
     """``action`` of one frame: per side the velocity command and the gripper command."""
-    return np.concatenate([np.ravel(command[f"{s}_{k}"]) for s in SIDES for k in ACTION_PARTS])
+    return np.concatenate([command[k] for k in _ACTION_KEYS])
 
 
 def action_slices() -> dict[str, slice]:

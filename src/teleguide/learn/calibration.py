@@ -16,8 +16,10 @@ class Calibration:
     tau: float
 
     def normalise(self, q: np.ndarray) -> np.ndarray:
-        """The normalised success score ``Q~`` in [0, 1]."""
+        """The normalised success score ``Q~`` in [0, 1] (a float for a float)."""
         span = max(self.q_max - self.q_min, 1e-6)
+        if isinstance(q, float):  # the policy tick's single score, without NumPy's overhead
+            return min(max((q - self.q_min) / span, 0.0), 1.0) if q == q else q
         return np.clip((np.asarray(q, dtype=np.float64) - self.q_min) / span, 0.0, 1.0)
 
     def to_dict(self) -> dict:

@@ -27,15 +27,6 @@ def _layers(weights: dict[str, np.ndarray], prefix: str) -> list[tuple[np.ndarra
     return [(weights[f"{prefix}{i}.weight"], weights[f"{prefix}{i}.bias"]) for i in indices]
 
 
-def _mlp(x: np.ndarray, layers: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
-    """Layers given as (W^T, b), ReLU between them."""
-    for k, (w, b) in enumerate(layers):
-        x = x @ w + b
-        if k < len(layers) - 1:
-            np.maximum(x, 0.0, out=x)
-    return x
-
-
 class NumpyModel:
     """Actor and critic of a checkpoint, batch-first NumPy (float32 weights)."""
 
@@ -47,23 +38,41 @@ class NumpyModel:
         self.obs_low, self.obs_high = w["norm.obs_low"], w["norm.obs_high"]
         self.act_low, self.act_high = w["norm.act_low"], w["norm.act_high"]
         self.obs_dim, self.act_dim = len(self.obs_mean), len(self.act_low)
-        # The two critic trunks run side by side: one matmul for both first layers, then
-        # stacked (2, n, n) weights, so that batch-1 calls are a few NumPy calls deep.
+        # Actor and both critic trunks run side by side, so that a batch-1 call is a few
+        # NumPy calls deep: the three first layers as one matmul on s (plus one on a for
+        # the critics), then the hidden layers stacked (3, n, n), then the outputs.
+        actor = _layers(w, "actor.net.")
         t1, t2 = _layers(w, "critic.trunk1."), _layers(w, "critic.trunk2.")
-        self._first = (
-            np.ascontiguousarray(np.concatenate([t1[0][0], t2[0][0]]).T),
-            np.concatenate([t1[0][1], t2[0][1]]),
+        n = self.obs_dim
+        self._first_s = np.ascontiguousarray(
+            np.concatenate([actor[0][0], t1[0][0][:, :n], t2[0][0][:, :n]]).T
         )
+        self._first_a = np.ascontiguousarray(np.concatenate([t1[0][0][:, n:], t2[0][0][:, n:]]).T)
+        self._first_b = np.concatenate([actor[0][1], t1[0][1], t2[0][1]])
         self._hidden = [
-            (np.ascontiguousarray(np.stack([a[0].T, b[0].T])), np.stack([a[1], b[1]])[:, None, :])
-            for a, b in zip(t1[1:], t2[1:], strict=True)
+            (
+                np.ascontiguousarray(np.stack([a[0].T, b[0].T, c[0].T])),
+                np.stack([a[1], b[1], c[1]])[:, None, :],
+            )
+            for a, b, c in zip(actor[1:-1], t1[1:], t2[1:], strict=True)
         ]
+        self._actor_out = (np.ascontiguousarray(actor[-1][0].T), actor[-1][1])
         heads = [w[f"critic.{h}.weight"][0] for h in ("head1", "head2", "fail_head")]
-        self._heads = np.stack(heads)  # (3, hidden): Q1 on trunk 1, Q2 on 2, failure on 1
+        self._heads = np.stack(heads)  # Q1 on trunk 1, Q2 on trunk 2, failure on trunk 1
         self._head_bias = np.array(
             [w[f"critic.{h}.bias"][0] for h in ("head1", "head2", "fail_head")]
         )
-        self.actor = [(np.ascontiguousarray(wt.T), b) for wt, b in _layers(w, "actor.net.")]
+        self._q_heads = np.ascontiguousarray(self._heads[:2, :, None])  # (2, hidden, 1)
+        self._q_bias = self._head_bias[:2, None].astype(np.float32)
+        self._inv_std = (1.0 / self.obs_std).astype(np.float32)
+        self._obs_low64, self._obs_high64 = (
+            x.astype(np.float64) for x in (self.obs_low, self.obs_high)
+        )
+        self._act_low64, self._act_high64 = (
+            x.astype(np.float64) for x in (self.act_low, self.act_high)
+        )
+        self._act_mid = (0.5 * (self.act_high + self.act_low)).astype(np.float32)
+        self._act_half = (0.5 * (self.act_high - self.act_low)).astype(np.float32)
 
     @classmethod
     def load(cls, directory: Path | str) -> NumpyModel:
@@ -75,32 +84,56 @@ class NumpyModel:
         )
         return cls(load_file(directory / "model.safetensors"), config["q_bound"], calibration)
 
-    def _obs(self, s: np.ndarray) -> np.ndarray:
-        s = np.clip(np.asarray(s, dtype=np.float64), self.obs_low, self.obs_high)
-        return (s.astype(np.float32) - self.obs_mean) / self.obs_std
+    def _inputs(self, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Standardised observation and action in box units, both clipped to the
+        training range first (in float64, so that huge inputs cannot overflow)."""
+        s = np.maximum(np.asarray(s, dtype=np.float64), self._obs_low64)
+        s = np.minimum(s, self._obs_high64).astype(np.float32)
+        s -= self.obs_mean
+        s *= self._inv_std
+        u = np.maximum(np.asarray(a, dtype=np.float64), self._act_low64)
+        u = np.minimum(u, self._act_high64).astype(np.float32)
+        u -= self._act_mid
+        u /= self._act_half
+        return s, u
 
-    def _act(self, a: np.ndarray) -> np.ndarray:
-        a = np.clip(np.asarray(a, dtype=np.float64), self.act_low, self.act_high)
-        a = a.astype(np.float32)
-        return 2.0 * (a - self.act_low) / (self.act_high - self.act_low) - 1.0
+    def evaluate(
+        self, s: np.ndarray, a: np.ndarray, failure: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """``min(Q1, Q2)``, the failure probability (None unless ``failure``) and the
+        actor's action, for raw observations ``s`` and actions ``a`` (batch first)."""
+        s_n, u = self._inputs(s, a)
+        h = s_n @ self._first_s  # (B, 3 hidden): actor, trunk 1, trunk 2
+        h += self._first_b
+        width = self._first_a.shape[1] // 2
+        h[:, width:] += u @ self._first_a
+        np.maximum(h, 0.0, out=h)
+        h = h.reshape(len(h), 3, width).transpose(1, 0, 2)  # (3, B, hidden)
+        for w, b in self._hidden:
+            h = np.matmul(h, w)
+            h += b
+            np.maximum(h, 0.0, out=h)
+        pi = h[0] @ self._actor_out[0]
+        pi += self._actor_out[1]
+        np.tanh(pi, out=pi)
+        pi *= self._act_half
+        pi += self._act_mid
+        q = np.matmul(h[1:], self._q_heads)[..., 0]  # (2, B): Q1 on trunk 1, Q2 on trunk 2
+        q += self._q_bias
+        q *= 1.0 / self.q_bound
+        np.tanh(q, out=q)
+        q = q.min(0) * self.q_bound
+        p = None
+        if failure:
+            logit = h[1] @ self._heads[2] + self._head_bias[2]
+            p = 1.0 / (1.0 + np.exp(-logit))
+        return q, p, pi
 
     def score(self, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``min(Q1, Q2)`` and the failure probability for raw ``s`` and ``a``."""
-        x = np.concatenate([self._obs(s), self._act(a)], axis=-1)
-        h = x @ self._first[0] + self._first[1]  # (B, 2 hidden)
-        np.maximum(h, 0.0, out=h)
-        h = h.reshape(len(x), 2, -1).transpose(1, 0, 2)  # (2, B, hidden)
-        for w, b in self._hidden:
-            h = np.matmul(h, w) + b
-            np.maximum(h, 0.0, out=h)
-        q1 = h[0] @ self._heads[0] + self._head_bias[0]
-        q2 = h[1] @ self._heads[1] + self._head_bias[1]
-        logit = h[0] @ self._heads[2] + self._head_bias[2]
-        bound = self.q_bound
-        q = np.minimum(np.tanh(q1 / bound), np.tanh(q2 / bound)) * bound
-        return q, 1.0 / (1.0 + np.exp(-logit))
+        q, p, _ = self.evaluate(s, a)
+        return q, p
 
     def act(self, s: np.ndarray) -> np.ndarray:
         """The actor's action for raw ``s``, inside the action box."""
-        u = np.tanh(_mlp(self._obs(s), self.actor))
-        return self.act_low + 0.5 * (u + 1.0) * (self.act_high - self.act_low)
+        return self.evaluate(s, np.zeros((len(s), self.act_dim), np.float32))[2]
