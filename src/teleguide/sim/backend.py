@@ -211,13 +211,24 @@ class SimFollowerPair(Robot):
         self._servo = {s: fast_index(platform.arm_servos[s]) for s in SIDES}
         self._fingers_ctrl = {s: fast_index(platform.finger_servos[s]) for s in SIDES}
         self._damper = {s: fast_index(platform.arm_dampers[s]) for s in SIDES}
-        self._keys = {
-            s: {k: f"{s}_{k}" for k in ("joint.pos", "joint.vel", "joint.tau_ext", "gripper.pos")}
-            for s in SIDES
-        }
         self._vmax = {s: m.actuator_ctrlrange[platform.arm_servos[s], 1].copy() for s in SIDES}
         self._vmin = {s: -v for s, v in self._vmax.items()}
         self.rejected_commands = 0  # count of non-finite command entries replaced by a stop
+        # Per side, everything send_action needs, looked up once.
+        self._plan = [
+            (
+                f"{s}_joint.vel",
+                f"{s}_gripper.pos",
+                self._sent[f"{s}_joint.vel"],
+                self._vmax[s],
+                self._vmin[s],
+                self._servo[s],
+                self._damper[s],
+                self._fingers_ctrl[s],
+                platform.finger_stroke[s],
+            )
+            for s in SIDES
+        ]
 
     def get_observation(self) -> dict[str, np.ndarray]:
         """See :meth:`Robot.get_observation`."""
@@ -235,31 +246,32 @@ class SimFollowerPair(Robot):
         """See :meth:`Robot.send_action`. Velocities clamp to the servo limit."""
         check_keys(action, self._features, "action")
         ctrl = self.p.data.ctrl
-        for s in SIDES:
-            vel = action.get(self._keys[s]["joint.vel"])
+        for vel_key, grip_key, sent, vmax, vmin, servo, damper, fingers, stroke in self._plan:
+            vel = action.get(vel_key)
             if vel is not None:
-                vel = np.asarray(vel, dtype=float)
+                if type(vel) is not np.ndarray or vel.dtype != np.float64:
+                    vel = np.asarray(vel, dtype=float)
                 if not math.isfinite(vel @ vel):  # cheaper than isfinite().all() per tick
                     bad = ~np.isfinite(vel)
                     self.rejected_commands += int(bad.sum())
                     vel = np.where(bad, 0.0, vel)
-                sent = self._sent[self._keys[s]["joint.vel"]]
-                np.minimum(vel, self._vmax[s], out=sent)
-                np.maximum(sent, self._vmin[s], out=sent)
-                ctrl[self._servo[s]] = sent
-                ctrl[self._damper[s]] = sent
-            grip = action.get(self._keys[s]["gripper.pos"])
+                np.minimum(vel, vmax, out=sent)
+                np.maximum(sent, vmin, out=sent)
+                ctrl[servo] = sent
+                ctrl[damper] = sent
+            grip = action.get(grip_key)
             if grip is not None:
-                if isinstance(grip, np.ndarray) and grip.shape == (1,):
+                if type(grip) is np.ndarray and grip.shape == (1,):
                     g = float(grip[0])
                 else:
                     g = float(np.asarray(grip, dtype=float).reshape(-1)[0])
+                held = self._sent[grip_key]
                 if not math.isfinite(g):
                     self.rejected_commands += 1
-                    g = self._sent[f"{s}_gripper.pos"][0]  # hold the last command
+                    g = held[0]  # hold the last command
                 g = min(max(g, 0.0), 1.0)
-                self._sent[f"{s}_gripper.pos"][0] = g
-                ctrl[self._fingers_ctrl[s]] = g * self.p.finger_stroke[s]
+                held[0] = g
+                ctrl[fingers] = g * stroke
         return self._sent
 
 
