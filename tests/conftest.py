@@ -51,22 +51,33 @@ def dataset_copy(collected, tmp_path):
     return root
 
 
+def tiny_learn_config(**changes):
+    """Networks and batches small enough for a test to train in seconds."""
+    from teleguide.learn.config import LearnConfig
+
+    small = {
+        "hidden": 32,
+        "depth": 2,
+        "n_uniform": 2,
+        "n_perturbed": 2,
+        "batch_size": 64,
+        "heldout_fraction": 0.34,
+    }
+    return LearnConfig(**{**small, **changes})
+
+
+@pytest.fixture(scope="session")
+def tiny_learn():
+    """:func:`tiny_learn_config` for the tests (a factory: pass the fields to change)."""
+    return tiny_learn_config
+
+
 @pytest.fixture(scope="session")
 def tiny_model(collected, tmp_path_factory):
     """A checkpoint trained for a few updates on the collected dataset."""
-    from teleguide.learn.config import LearnConfig
     from teleguide.learn.train import train
 
     out = tmp_path_factory.mktemp("tiny_model")
-    config = LearnConfig(
-        hidden=32,
-        depth=2,
-        n_uniform=2,
-        n_perturbed=2,
-        batch_size=64,
-        steps=30,
-        save_every=30,
-        heldout_fraction=0.34,
-    )
+    config = tiny_learn_config(steps=30, save_every=30)
     train(collected, out, config, progress=False)
     return out

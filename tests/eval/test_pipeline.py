@@ -10,7 +10,6 @@ import pytest
 
 from teleguide.eval.pipeline import PipelineConfig, run_pipeline
 from teleguide.eval.protocol import EvalConfig, evaluate
-from teleguide.learn.config import LearnConfig
 from teleguide.sim.rollout import run_episode
 
 METHODS = ("human", "gello", "vr", "factr", "ours")
@@ -18,18 +17,9 @@ TASKS = ("peg_insert", "cup_handover")
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
+def demo(tmp_path_factory, tiny_learn):
     out = tmp_path_factory.mktemp("demo")
-    learn = LearnConfig(
-        hidden=32,
-        depth=2,
-        n_uniform=2,
-        n_perturbed=2,
-        batch_size=64,
-        steps=10,
-        save_every=10,
-        heldout_fraction=0.34,
-    )
+    learn = tiny_learn(steps=10, save_every=10)
     config = PipelineConfig(
         tasks=TASKS, episodes=3, trials=2, methods=METHODS, learn=learn, out=out, workers=1
     )

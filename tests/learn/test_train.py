@@ -6,31 +6,25 @@ import csv
 import json
 import math
 
+import pytest
 import torch
 from safetensors.torch import load_file
 
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.train import train
 
-TINY = LearnConfig(
-    hidden=32,
-    depth=2,
-    n_uniform=2,
-    n_perturbed=2,
-    batch_size=64,
-    steps=20,
-    log_every=5,
-    save_every=10,
-    heldout_fraction=0.34,
-)
+
+@pytest.fixture(scope="module")
+def tiny(tiny_learn):
+    return tiny_learn(steps=20, log_every=5, save_every=10)
 
 
 def _weights(path):
     return load_file(str(path / "model.safetensors"))
 
 
-def test_outputs_and_determinism(collected, tmp_path):
-    metrics = train(collected, tmp_path / "a", TINY, progress=False)
+def test_outputs_and_determinism(collected, tmp_path, tiny):
+    metrics = train(collected, tmp_path / "a", tiny, progress=False)
     out = tmp_path / "a"
     for name in (
         "model.safetensors",
@@ -57,16 +51,16 @@ def test_outputs_and_determinism(collected, tmp_path):
     info = json.loads((out / "config.json").read_text())
     assert info["learn"]["steps"] == 20 and len(info["dataset"]["fingerprint"]) == 16
 
-    train(collected, tmp_path / "b", TINY, progress=False)
+    train(collected, tmp_path / "b", tiny, progress=False)
     a, b = _weights(out), _weights(tmp_path / "b")
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_resume_continues_exactly(collected, tmp_path):
-    train(collected, tmp_path / "full", TINY, progress=False)
-    half = LearnConfig(**{**TINY.__dict__, "steps": 10})
+def test_resume_continues_exactly(collected, tmp_path, tiny):
+    train(collected, tmp_path / "full", tiny, progress=False)
+    half = LearnConfig(**{**tiny.__dict__, "steps": 10})
     train(collected, tmp_path / "resumed", half, progress=False)
-    train(collected, tmp_path / "resumed", TINY, progress=False)
+    train(collected, tmp_path / "resumed", tiny, progress=False)
     a, b = _weights(tmp_path / "full"), _weights(tmp_path / "resumed")
     assert all(torch.equal(a[k], b[k]) for k in a)
     log = (tmp_path / "resumed" / "losses.csv").read_text().splitlines()
