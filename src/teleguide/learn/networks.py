@@ -12,7 +12,7 @@ def mlp(inputs: int, hidden: int, depth: int, outputs: int) -> nn.Sequential:
     layers: list[nn.Module] = []
     width = inputs
     for _ in range(depth):
-        layers += [nn.Linear(width, hidden), nn.ReLU(inplace=True)]
+        layers += [nn.Linear(width, hidden), nn.ReLU()]
         width = hidden
     layers.append(nn.Linear(width, outputs))
     return nn.Sequential(*layers)
@@ -74,8 +74,8 @@ class Critic(nn.Module):
         """``Q1, Q2, failure logit`` for normalised observation ``s`` and action ``u``
         (box units)."""
         x = torch.cat([s, u], dim=-1)
-        h1 = torch.relu_(self.trunk1(x))
-        h2 = torch.relu_(self.trunk2(x))
+        h1 = torch.relu(self.trunk1(x))
+        h2 = torch.relu(self.trunk2(x))
         b = self.q_bound
         q1 = b * torch.tanh(self.head1(h1).squeeze(-1) / b)
         q2 = b * torch.tanh(self.head2(h2).squeeze(-1) / b)
