@@ -95,24 +95,32 @@ class Factr(Gello):
         self.config = config
         hz = config.filter_hz
         self._alpha = 1.0 if hz <= 0 else 1.0 - np.exp(-2 * np.pi * hz * config.servo_dt)
-        self.filtered = {side: np.zeros(7) for side in SIDES}
-        self._clipped = np.zeros(7)
-        self._shrunk = np.zeros(7)
+        # Both arms as rows of one array: the filter and dead-band are a few NumPy calls.
+        self._filtered = np.zeros((len(SIDES), 7))
+        self.filtered = {side: self._filtered[i] for i, side in enumerate(SIDES)}  # views
+        self._raw = np.zeros_like(self._filtered)
+        self._clipped = np.zeros_like(self._filtered)
+        self._shrunk = np.zeros_like(self._filtered)
 
     def leader_torque(self, leader, follower, out) -> None:
         """Gravity compensation minus the scaled, filtered, dead-banded external torque."""
         super().leader_torque(leader, follower, out)
-        db, clipped, shrunk = self.config.deadband, self._clipped, self._shrunk
-        for side, _, vel, ext, effort_key in _KEYS:
-            tau_ext = self.filtered[side]
-            tau_ext += self._alpha * (follower[ext] - tau_ext)
-            # Dead-band as a soft threshold: tau - clip(tau, -db, db).
-            np.minimum(tau_ext, db, out=clipped)
-            np.maximum(clipped, -db, out=clipped)
-            np.subtract(tau_ext, clipped, out=shrunk)
-            if shrunk.any():
+        db, raw, clipped, shrunk = self.config.deadband, self._raw, self._clipped, self._shrunk
+        for i, (_, _, _, ext, _) in enumerate(_KEYS):
+            raw[i] = follower[ext]
+        raw -= self._filtered
+        raw *= self._alpha
+        self._filtered += raw
+        # Dead-band as a soft threshold: tau - clip(tau, -db, db).
+        np.minimum(self._filtered, db, out=clipped)
+        np.maximum(clipped, -db, out=clipped)
+        np.subtract(self._filtered, clipped, out=shrunk)
+        if not shrunk.any():
+            return
+        for i, (side, _, vel, _, effort_key) in enumerate(_KEYS):
+            if shrunk[i].any():
                 effort = out[effort_key]
-                effort -= self.config.k_ff * self.couplings[side].torque_to_leader(shrunk)
+                effort -= self.config.k_ff * self.couplings[side].torque_to_leader(shrunk[i])
                 effort -= self.config.contact_damping * leader[vel]
 
 
