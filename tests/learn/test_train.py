@@ -104,3 +104,9 @@ def test_cli_train_prints_the_metrics(collected, tmp_path, monkeypatch, capsys):
         "heldout_episodes",
     }
     assert (tmp_path / "m" / "model.safetensors").exists()
+
+
+def test_losses_go_to_tensorboard_when_installed(collected, tmp_path, tiny):
+    pytest.importorskip("tensorboard")
+    train(collected, tmp_path / "tb", tiny, progress=False)
+    assert list((tmp_path / "tb" / "tensorboard").glob("events.out.tfevents.*"))
