@@ -151,3 +151,10 @@ def test_intensity_is_zero_above_tau_and_rises_below():
     assert intensity(0.8, 0.5, 15) == 0.0 and intensity(0.5, 0.5, 15) == 0.0
     assert 0.5 < intensity(0.4, 0.5, 15) < intensity(0.3, 0.5, 15) < 1.0
     assert intensity(-1e9, 0.5, 15) == 1.0
+
+
+def test_an_infinite_score_is_a_fault_not_a_safe_score():
+    g = Guidance(StubModel(np.inf, np.zeros(16)), GuidanceConfig(), SLICES, GAINS)
+    out = g.policy_tick(0.0, np.zeros(10), np.zeros(16))
+    assert not out.valid and g.faults == 1
+    assert np.abs(_run(g, 50, [np.full((2, 7), 1.0)])).max() == 0.0

@@ -135,8 +135,9 @@ class Guidance:
             a_assist = self.model.act(s[None])
         a_assist = np.asarray(a_assist, dtype=float)[0]
         calibration = getattr(self.model, "calibration", None)
-        q_norm = float(q[0]) if calibration is None else float(calibration.normalise(float(q[0])))
-        if not (math.isfinite(q_norm) and np.isfinite(a_assist).all()):
+        q_raw = float(q[0])  # checked raw: normalising would clip an infinite score to 1
+        q_norm = q_raw if calibration is None else float(calibration.normalise(q_raw))
+        if not (math.isfinite(q_raw) and math.isfinite(q_norm) and np.isfinite(a_assist).all()):
             self.faults += 1
             self.output = out
             return out
