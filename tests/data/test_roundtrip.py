@@ -112,3 +112,15 @@ def test_layout_opens_with_pyarrow_alone_and_info_has_what_lerobot_requires(coll
     stats = json.loads((collected / "meta" / "stats.json").read_text())
     assert stats[ACTION]["count"] == [info["total_frames"]]
     assert len(stats[ACTION]["mean"]) == info["features"][ACTION]["shape"][0]
+
+
+def test_stats_json_matches_the_frames(collected):
+    dataset = load_dataset(collected)
+    stats = json.loads((collected / "meta" / "stats.json").read_text())
+    actions = np.concatenate(
+        [dataset.episode(e["episode_index"])[ACTION] for e in dataset.episodes]
+    ).astype(np.float64)
+    np.testing.assert_allclose(stats[ACTION]["mean"], actions.mean(0), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(stats[ACTION]["std"], actions.std(0), rtol=1e-6, atol=1e-9)
+    np.testing.assert_array_equal(stats[ACTION]["min"], actions.min(0))
+    np.testing.assert_array_equal(stats[ACTION]["max"], actions.max(0))

@@ -96,12 +96,12 @@ class Guidance:
     ) -> None:
         self.model, self.config = model, config
         self.slices = dict(action_slices)
-        self.inv_gain = {s: 1.0 / np.asarray(leader_gains[s], dtype=float) for s in SIDES}
         # Both arms' joint-velocity entries of the action, and S^-1 dt_pi for them.
         self._joints = np.concatenate(
             [np.arange(self.slices[s].start, self.slices[s].stop) for s in SIDES]
         )
-        self._step_gain = np.concatenate([self.inv_gain[s] for s in SIDES]) * config.dt_pi
+        gains = np.concatenate([np.asarray(leader_gains[s], dtype=float) for s in SIDES])
+        self._step_gain = config.dt_pi / gains
         cal = getattr(model, "calibration", None)
         self.tau_g = (
             config.tau_g if config.tau_g is not None else (cal.tau if cal is not None else 0.5)

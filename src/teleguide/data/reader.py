@@ -46,6 +46,10 @@ class Dataset:
     tasks: dict[int, str]
     labels: dict[int, Label]  # episode index -> outcome and failure frame
     _tables: dict[Path, pa.Table] = field(default_factory=dict, repr=False)
+    _rows: dict[int, dict] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        self._rows = {row["episode_index"]: row for row in self.episodes}
 
     @property
     def fps(self) -> int:
@@ -89,10 +93,9 @@ class Dataset:
 
     def row(self, index: int) -> dict:
         """Metadata of one episode."""
-        for row in self.episodes:
-            if row["episode_index"] == index:
-                return row
-        raise KeyError(f"no episode {index} in {self.root}")
+        if index not in self._rows:
+            raise KeyError(f"no episode {index} in {self.root}")
+        return self._rows[index]
 
     def validate(self) -> None:
         """Read every episode once: raises on the first problem found."""

@@ -32,7 +32,9 @@ class DatasetWriter:
         self.fps, self.features, self.robot_type = int(fps), features, robot_type
         self.episodes: list[dict] = []  # metadata rows, in episode order
         self.tasks: list[str] = []
-        self._stats: list[dict[str, dict[str, np.ndarray]]] = []
+        # Statistics of all finished episodes so far, folded in one episode at a time
+        # (pooled statistics combine exactly), not recomputed from every episode.
+        self._stats: dict[str, dict[str, np.ndarray]] | None = None
         if (self.root / fmt.INFO_PATH).exists():
             self._resume()
         self._write_info()
@@ -55,7 +57,8 @@ class DatasetWriter:
         if (self.root / fmt.TASKS_PATH).exists():
             tasks = fmt.read_tasks(self.root)
             self.tasks = [tasks[i] for i in sorted(tasks)]
-        self._stats = [_row_stats(e, self.features) for e in self.episodes]
+        for row in self.episodes:
+            self._fold(_row_stats(row, self.features))
         self._clean()
 
     def _clean(self) -> None:
@@ -118,7 +121,7 @@ class DatasetWriter:
         fmt.write_table(episodes_path, pa.table(meta))
 
         self.episodes.append(row)
-        self._stats.append(stats)
+        self._fold(stats)
         self._write_info()
         return index
 
@@ -163,16 +166,16 @@ class DatasetWriter:
             "video_path": None,
             "features": self.features,
         }
-        if self._stats:
-            stats = {
-                key: {
-                    s: v.tolist()
-                    for s, v in fmt.aggregate_stats([p[key] for p in self._stats]).items()
-                }
-                for key in self.features
-            }
+        if self._stats is not None:
+            stats = {k: {s: v.tolist() for s, v in part.items()} for k, part in self._stats.items()}
             fmt.write_json(self.root / fmt.STATS_PATH, stats)
         fmt.write_json(self.root / fmt.INFO_PATH, info)
+
+    def _fold(self, stats: dict[str, dict[str, np.ndarray]]) -> None:
+        if self._stats is None:
+            self._stats = stats
+        else:
+            self._stats = {k: fmt.aggregate_stats([self._stats[k], stats[k]]) for k in stats}
 
 
 def _row_stats(row: dict, features: dict) -> dict[str, dict[str, np.ndarray]]:

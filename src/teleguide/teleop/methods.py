@@ -136,7 +136,7 @@ class Guided(TeleopMethod):
     def __init__(self, base: TeleopMethod, guidance, servo_dt: float, name: str = "ours"):
         self.base, self.guidance, self.servo_dt, self.name = base, guidance, servo_dt, name
         self.ticks = 0
-        self._vel = {s: f"{s}_joint.vel" for s in SIDES}
+        self._dq: dict[str, np.ndarray] = {}  # leader velocities, refilled every tick
 
     @property
     def t(self) -> float:
@@ -147,13 +147,19 @@ class Guided(TeleopMethod):
         """See :meth:`teleguide.assist.guidance.Guidance.policy_tick`."""
         return self.guidance.policy_tick(t, observation, a_tele)
 
+    def _servo_tick(self, leader) -> dict[str, np.ndarray]:
+        for side, _, vel, _, _ in _KEYS:
+            self._dq[side] = leader[vel]
+        tau = self.guidance.servo_tick(self.t, self._dq)
+        self.ticks += 1
+        return tau
+
     def leader_torque(self, leader, follower, out) -> None:
         """The base method's torque plus the guidance torque."""
         self.base.leader_torque(leader, follower, out)
-        tau = self.guidance.servo_tick(self.t, {s: leader[k] for s, k in self._vel.items()})
-        for side in SIDES:
-            out[f"{side}_joint.effort"] += tau[side]
-        self.ticks += 1
+        tau = self._servo_tick(leader)
+        for side, _, _, _, effort in _KEYS:
+            out[effort] += tau[side]
 
 
 class Blend(Guided):
@@ -163,17 +169,17 @@ class Blend(Guided):
     def leader_torque(self, leader, follower, out) -> None:
         """The base method's torque only; the guidance clock and filter still run."""
         self.base.leader_torque(leader, follower, out)
-        self.guidance.servo_tick(self.t, {s: leader[k] for s, k in self._vel.items()})
-        self.ticks += 1
+        self._servo_tick(leader)
 
     def adjust_command(self, command) -> None:
-        """Blend each arm's velocity command toward the actor's."""
+        """Blend each arm's velocity command toward the actor's (the intensity decays to
+        zero on any fault, so an invalid output is never blended in)."""
         g = self.guidance.g_filtered
         out = self.guidance.output
-        if g <= 0.0 or not np.isfinite(out.a_assist).all():
+        if g <= 0.0 or not out.valid:
             return
-        for side in SIDES:
-            v = command[f"{side}_joint.vel"]
+        for side, _, vel, _, _ in _KEYS:
+            v = command[vel]
             v *= 1.0 - g
             v += g * out.a_assist[self.guidance.slices[side]]
 
