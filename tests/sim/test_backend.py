@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from teleguide.sim.backend import SimPlatform
+from teleguide.sim.backend import MAX_HAND_TORQUE, SimPlatform
 
 
 @pytest.fixture
@@ -57,6 +57,26 @@ def test_leader_torque_saturates_like_a_small_servo(platform):
     teleop.send_feedback({"left_joint.effort": np.full(7, np.nan)})
     np.testing.assert_array_equal(platform.leader_data.ctrl[platform.leader_motors["left"]], 0.0)
     assert teleop.rejected_feedback == 7
+
+
+def test_hand_torques_are_bounded_and_non_finite_entries_apply_nothing(platform):
+    teleop = platform.teleoperator()
+    applied = platform.leader_data.qfrc_applied
+    left = platform.dadr(platform.leader_model, platform.leader_joints["left"])
+    right = platform.dadr(platform.leader_model, platform.leader_joints["right"])
+    torques = np.full((2, 7), 50.0)
+    torques[1, 3] = np.nan
+    teleop.set_hand_torques(torques, np.array([np.inf, 0.5]))
+    np.testing.assert_array_equal(applied[left], MAX_HAND_TORQUE)
+    assert applied[right][3] == 0.0 and applied[right][0] == MAX_HAND_TORQUE
+    trigger = {s: platform.leader_model.jnt_dofadr[platform.trigger[s]] for s in ("left", "right")}
+    assert applied[trigger["left"]] == 0.0 and applied[trigger["right"]] == 0.5
+    # One side alone leaves the other hand where it was.
+    teleop.set_hand_torque("left", np.zeros(7), 0.2)
+    np.testing.assert_array_equal(applied[left], 0.0)
+    assert applied[right][0] == MAX_HAND_TORQUE and applied[trigger["right"]] == 0.5
+    with pytest.raises(ValueError, match="shape"):
+        teleop.set_hand_torques(np.zeros(7), np.zeros(2))
 
 
 def test_reset_to_a_given_pose_matches_leaders(platform):

@@ -8,7 +8,7 @@ from teleguide.sim.monitor import Monitor, SafetyLimits
 from teleguide.sim.scene import SceneConfig, build_follower_scene
 from teleguide.sim.tasks import get_task
 
-ZERO = {"left": np.zeros(7), "right": np.zeros(7)}
+ZERO = np.zeros((2, 7))  # rows: left, right
 
 
 @pytest.fixture
@@ -25,7 +25,8 @@ def world():
 def test_a_sustained_torque_over_the_limit_is_an_estop(world):
     task, model, data = world
     monitor = Monitor(task, model, SceneConfig())
-    high = {"left": np.array([0, 40.0, 0, 0, 0, 0, 0]), "right": np.zeros(7)}
+    high = np.zeros((2, 7))
+    high[0, 1] = 40.0
     outcome = None
     for i in range(20):
         outcome = monitor.check_safety(0.002 * i, high, data) or outcome
@@ -38,7 +39,8 @@ def test_a_one_tick_spike_is_filtered_like_a_real_torque_estimate(world):
     task, model, data = world
     monitor = Monitor(task, model, SceneConfig(), SafetyLimits(filter_s=0.01))
     monitor.check_safety(0.0, ZERO, data)
-    spike = {"left": np.array([0, 40.0, 0, 0, 0, 0, 0]), "right": np.zeros(7)}
+    spike = np.zeros((2, 7))
+    spike[0, 1] = 40.0
     assert monitor.check_safety(0.002, spike, data) is None
     for i in range(2, 50):
         assert monitor.check_safety(0.002 * i, ZERO, data) is None
@@ -66,3 +68,10 @@ def test_the_outcome_is_final(world):
     monitor = Monitor(task, model, SceneConfig())
     first = monitor.check(task.time_limit, data)
     assert monitor.check(task.time_limit + 5.0, data) is first
+
+
+def test_torques_of_the_wrong_shape_are_refused(world):
+    task, model, data = world
+    monitor = Monitor(task, model, SceneConfig())
+    with pytest.raises(ValueError, match="expected"):
+        monitor.check_safety(0.0, np.zeros(7), data)

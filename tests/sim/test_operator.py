@@ -6,7 +6,7 @@ import pytest
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import make_sim_session
-from teleguide.sim.operator import SKILLS, ArmOperator, Waypoint, sample_operator
+from teleguide.sim.operator import SKILLS, ArmOperator, Hands, Waypoint, sample_operator
 
 BASE = np.array([0.0, 0.35, 0.75])  # the left arm's mount in the world
 OBJECT = BASE + np.array([0.45, 0.05, 0.05])  # a point in the world, not a body
@@ -24,13 +24,15 @@ def _run(params, seed, seconds=9.0):
     _, rot = kin.fk(XARM7_HOME)
     rng = np.random.default_rng(seed)
     op = ArmOperator(params, _script(), platform.couplings["left"], kin, BASE, rot, rng)
+    hand = Hands([op])
     teleop = session.teleop
     log = []
 
     def hook(t, leader, follower):
         op.observe(t, {"thing": OBJECT})
-        tau, grip = op.hand_torque(t, leader["left_joint.pos"], leader["left_joint.vel"])
-        teleop.set_hand_torque("left", tau, trigger_torque=0.2 * grip)
+        q_l, dq_l = leader["left_joint.pos"], leader["left_joint.vel"]
+        tau = hand.torque(t, q_l[None], dq_l[None])[0]
+        teleop.set_hand_torque("left", tau, trigger_torque=0.2 * op.grip)
         log.append(follower["left_joint.pos"].copy())
 
     session.servo_hooks.append(hook)
@@ -73,6 +75,32 @@ def test_same_seed_same_trajectory():
     qa = np.array([f.follower["left_joint.pos"] for f in frames_a])
     qb = np.array([f.follower["left_joint.pos"] for f in frames_b])
     np.testing.assert_array_equal(qa, qb)
+
+
+def test_both_hands_together_act_as_each_hand_alone():
+    """Stacking the hands' servo-rate part changes nothing about either hand."""
+    kin = ArmKinematics()
+    _, rot = kin.fk(XARM7_HOME)
+    coupling = make_sim_session("gello")[0].couplings["left"]
+    params = [sample_operator("novice", 1), sample_operator("expert", 2)]
+
+    def arm(i):
+        rng = np.random.default_rng(10 + i)
+        return ArmOperator(params[i], _script(), coupling, kin, BASE, rot, rng, {}, f"arm{i}")
+
+    pair, alone = Hands([arm(0), arm(1)]), [Hands([arm(0)]), Hands([arm(1)])]
+    q0 = coupling.to_leader(XARM7_HOME)
+    rng = np.random.default_rng(0)
+    for tick in range(300):
+        t = 0.002 * tick
+        q, dq = q0 + 0.01 * rng.standard_normal((2, 7)), rng.standard_normal((2, 7))
+        for hand in (pair, *alone):
+            for a in hand.arms:
+                a.observe(t, {"thing": OBJECT})
+        both = pair.torque(t, q, dq).copy()
+        for i, hand in enumerate(alone):
+            np.testing.assert_array_equal(both[i], hand.torque(t, q[i : i + 1], dq[i : i + 1])[0])
+    assert np.abs(both).max() > 0
 
 
 def test_novices_misjudge_more_than_experts():

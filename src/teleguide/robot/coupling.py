@@ -79,3 +79,23 @@ class JointCoupling:
             follower_lower=tuple(float(x) for x in lower),
             follower_upper=tuple(float(x) for x in upper),
         )
+
+
+class StackedCoupling:
+    """Several couplings applied to the rows of one array, one row per arm: the servo
+    loop maps both arms with one call per operation instead of one per arm."""
+
+    def __init__(self, couplings: list[JointCoupling]) -> None:
+        if not couplings or len({len(c.signs) for c in couplings}) != 1:
+            raise ValueError("stack at least one coupling, all with one joint count")
+        self.gain = np.stack([c._gain for c in couplings])
+        self._q0 = np.stack([c._q0 for c in couplings])
+        self._lo = np.stack([c._lo for c in couplings])
+        self._hi = np.stack([c._hi for c in couplings])
+
+    def to_follower(self, q_leader: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Row-wise :meth:`JointCoupling.to_follower` into ``out``."""
+        np.multiply(self.gain, q_leader, out=out)
+        out += self._q0
+        np.maximum(out, self._lo, out=out)
+        return np.minimum(out, self._hi, out=out)

@@ -242,6 +242,11 @@ class SimFollowerPair(Robot):
         self._grip *= self._half_per_stroke  # mean of the two fingers over the stroke
         return self._obs
 
+    def joint_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint positions, velocities and external torques of the last observation, one
+        row per side in ``SIDES`` order (the buffers its per-side entries are views of)."""
+        return self._pos, self._vel, self._tau
+
     def send_action(self, action: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """See :meth:`Robot.send_action`. Velocities clamp to the servo limit."""
         check_keys(action, self._features, "action")
@@ -295,16 +300,24 @@ class SimLeaderPair(Teleoperator):
             self._act[f"{s}_joint.pos"] = self._pos[i]
             self._act[f"{s}_joint.vel"] = self._vel[i]
             self._act[f"{s}_gripper.pos"] = self._closure[i : i + 1]
-        self._dq = {s: fast_index(platform.dadr(lm, platform.leader_joints[s])) for s in SIDES}
         self._motor = {s: fast_index(platform.leader_motors[s]) for s in SIDES}
         self._n = {s: len(platform.leader_joints[s]) for s in SIDES}
-        self._trig_v = {s: lm.jnt_dofadr[platform.trigger[s]] for s in SIDES}
         self.rendered = {s: np.zeros(self._n[s]) for s in SIDES}
         self._tau_max = {
             s: lm.actuator_ctrlrange[platform.leader_motors[s], 1].copy() for s in SIDES
         }
         self._tau_min = {s: -v for s, v in self._tau_max.items()}
-        self._hand = {s: np.zeros(self._n[s]) for s in SIDES}
+        self._hand_dofs = np.stack([platform.dadr(lm, platform.leader_joints[s]) for s in SIDES])
+        self._trigger_dofs = np.array([lm.jnt_dofadr[platform.trigger[s]] for s in SIDES])
+        self._hand = np.zeros(self._hand_dofs.shape)
+        self._squeeze = np.zeros(len(SIDES))
+        # Per side: where its hand and trigger act, and the rows holding them.
+        self._hand_plan = [
+            (fast_index(self._hand_dofs[i]), slice(t, t + 1), self._hand[i], squeeze)
+            for i, (t, squeeze) in enumerate(
+                zip(self._trigger_dofs.tolist(), self._squeeze.reshape(-1, 1), strict=True)
+            )
+        ]
         self.rejected_feedback = 0
 
     def get_action(self) -> dict[str, np.ndarray]:
@@ -317,6 +330,11 @@ class SimLeaderPair(Teleoperator):
         np.minimum(self._closure, 1.0, out=self._closure)
         np.maximum(self._closure, 0.0, out=self._closure)
         return self._act
+
+    def joint_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Joint positions and velocities of the last reading, one row per side in
+        ``SIDES`` order (the buffers its per-side entries are views of)."""
+        return self._pos, self._vel
 
     def send_feedback(self, feedback: Mapping[str, np.ndarray]) -> None:
         """See :meth:`Teleoperator.send_feedback`. The motors saturate at their limit."""
@@ -336,21 +354,38 @@ class SimLeaderPair(Teleoperator):
             d.ctrl[self._motor[s]] = self.rendered[s]
 
     def set_hand_torque(self, side: str, joint_torque: np.ndarray, trigger_torque: float = 0.0):
-        """The operator's hand on the leader: joint torques (Nm) and trigger squeeze."""
+        """The operator's hand on one leader: joint torques (Nm) and trigger squeeze
+        (the other hand keeps what it applies)."""
         if side not in SIDES:
             raise KeyError(f"unknown side {side!r}; expected one of {SIDES}")
         tau = np.asarray(joint_torque, dtype=float)
         if tau.shape != (self._n[side],):
             raise ValueError(f"hand torque has shape {tau.shape}, expected ({self._n[side]},)")
-        if not math.isfinite(tau @ tau):
+        torques, squeezes = self._hand.copy(), self._squeeze.copy()
+        i = SIDES.index(side)
+        torques[i], squeezes[i] = tau, trigger_torque
+        self.set_hand_torques(torques, squeezes)
+
+    def set_hand_torques(self, joint_torques: np.ndarray, trigger_torques: np.ndarray) -> None:
+        """Both hands on their leaders: joint torques (Nm), one row per side in ``SIDES``
+        order, and trigger squeezes. Non-finite entries apply nothing; each hand is
+        bounded to what a wrist and arm exert."""
+        tau = np.asarray(joint_torques, dtype=float)
+        if tau.shape != self._hand.shape:
+            raise ValueError(f"hand torques have shape {tau.shape}, expected {self._hand.shape}")
+        if not math.isfinite(float(np.vdot(tau, tau))):
             tau = np.where(np.isfinite(tau), tau, 0.0)
-        hand = self._hand[side]
-        np.minimum(tau, MAX_HAND_TORQUE, out=hand)
-        np.maximum(hand, -MAX_HAND_TORQUE, out=hand)
+        np.minimum(tau, MAX_HAND_TORQUE, out=self._hand)
+        np.maximum(self._hand, -MAX_HAND_TORQUE, out=self._hand)
+        squeeze = np.asarray(trigger_torques, dtype=float).reshape(self._squeeze.shape)
+        if not math.isfinite(float(squeeze.sum())):
+            squeeze = np.where(np.isfinite(squeeze), squeeze, 0.0)
+        np.minimum(squeeze, 1.0, out=self._squeeze)
+        np.maximum(self._squeeze, -1.0, out=self._squeeze)
         applied = self.p.leader_data.qfrc_applied
-        applied[self._dq[side]] = hand
-        trig = float(trigger_torque)
-        applied[self._trig_v[side]] = min(max(trig, -1.0), 1.0) if math.isfinite(trig) else 0.0
+        for dofs, trigger, hand, squeeze in self._hand_plan:
+            applied[dofs] = hand
+            applied[trigger] = squeeze
 
 
 def make_sim_session(

@@ -89,17 +89,18 @@ class Monitor:
                 out[b1[i]] -= force
         return out
 
-    def check_safety(self, t: float, tau_ext: dict[str, np.ndarray], data: mujoco.MjData):
-        """Servo-rate collision detection; ends the episode on an e-stop."""
+    def check_safety(self, t: float, tau_ext: np.ndarray, data: mujoco.MjData):
+        """Servo-rate collision detection from the followers' external joint torques
+        (one row per side, in ``SIDES`` order); ends the episode on an e-stop."""
         if self.outcome is not None:
             return self.outcome
+        if tau_ext.shape != self._filtered.shape:
+            raise ValueError(f"tau_ext has shape {tau_ext.shape}, expected {self._filtered.shape}")
         if self._alpha is None and t > self._t_last:
             self._alpha = 1.0 - np.exp(-(t - self._t_last) / max(self.limits.filter_s, 1e-9))
         self._t_last = t
         alpha = self._alpha or 1.0
-        for k, s in enumerate(SIDES):
-            row = self._filtered[k]
-            row += alpha * (tau_ext[s] - row)
+        self._filtered += alpha * (tau_ext - self._filtered)
         ratio = self._ratio
         np.abs(self._filtered, out=ratio)
         ratio /= self._joint_limit

@@ -162,16 +162,12 @@ class ArmOperator:
         self.done = False
         self.grip = 0.0
         self.q_int: np.ndarray | None = None
-        self._last_torque: np.ndarray | None = None
-        self._target: np.ndarray | None = None
-        self._previous: np.ndarray | None = None
         self.intent_period = 0.01  # s
         self._seg_goal_q: np.ndarray | None = None
         self._path = np.zeros((1, 7))
         self._goal_shift = np.zeros(7)
         self._tau = self._seg_T = 0.0  # progress along the current segment, its duration
         self._t_last = 0.0
-        self._felt = 0.0
         self._next_look = 0.0
 
     def observe(self, t: float, objects: dict[str, np.ndarray]) -> None:
@@ -293,34 +289,79 @@ class ArmOperator:
         tremor *= self._tremor_gain
         return self.q_int + tremor
 
-    def hand_torque(self, t: float, q_l: np.ndarray, dq_l: np.ndarray) -> tuple[np.ndarray, float]:
-        """Joint torque of the hand on the leader and the trigger closure it holds."""
-        if self.q_int is None:
-            self.start(q_l)
-        # What the hand feels: the torque it last had to apply to the leader (moving a
-        # gravity-compensated leader freely takes little), smoothed over the reaction time.
-        if t - self._t_last >= self.intent_period or self._target is None:
-            push = float(np.max(np.abs(self._last_torque)))
-            alpha = min(1.0, (t - self._t_last) / max(self.p.haptic_reaction, 1e-3))
-            self._felt += alpha * (push - self._felt)
-        torque = self.intention(t, self._felt) - q_l
-        torque *= self.p.stiffness
-        torque -= self.p.damping * dq_l
-        self._last_torque = torque
-        return torque, self.grip
-
-    def intention(self, t: float, felt: float = 0.0) -> np.ndarray:
-        """:meth:`update` at ``intent_period`` (100 Hz), interpolated linearly in between:
-        the hand's stiffness acts every servo tick on a continuous intention."""
-        if self._target is None:
-            self._target = self._previous = self.update(t, felt)
-        elif t - self._t_last >= self.intent_period - 1e-9:
-            self._previous = self._target
-            self._target = self.update(t, felt)
-        s = min((t - self._t_last) / self.intent_period, 1.0)
-        return self._previous + s * (self._target - self._previous)
-
     def start(self, q_l: np.ndarray) -> None:
         """Take hold of the leader (or controller) where it is."""
         self.q_int = np.array(q_l, dtype=float)
-        self._last_torque = np.zeros_like(self.q_int)
+
+
+class Hands:
+    """Both hands of one operator: each :class:`ArmOperator` plans its intention at
+    ``intent_period`` (100 Hz); the servo-rate part, the intention interpolated in
+    between and the hand's spring on the leader, runs on all arms as rows of one array.
+    """
+
+    def __init__(self, arms: list[ArmOperator]) -> None:
+        if not arms or len({a.intent_period for a in arms}) != 1:
+            raise ValueError("hands need at least one arm, all with one intent period")
+        self.arms = arms
+        self.period = arms[0].intent_period
+        n = len(arms)
+        self.stiffness = np.array([[a.p.stiffness] for a in arms])
+        self.damping = np.array([[a.p.damping] for a in arms])
+        self._reaction = np.array([max(a.p.haptic_reaction, 1e-3) for a in arms])
+        self._previous, self._target = np.zeros((n, 7)), np.zeros((n, 7))
+        self._torque, self._felt = np.zeros((n, 7)), np.zeros(n)
+        self._push = np.zeros(n)
+        self._t_last = 0.0  # when the arms last planned (they plan together)
+        self._planned = False
+        self.started = False
+
+    @property
+    def grips(self) -> list[float]:
+        """The trigger closure each hand holds."""
+        return [a.grip for a in self.arms]
+
+    def start(self, q_l: np.ndarray) -> None:
+        """Take hold of the leaders (or controllers) where they are, one row per arm."""
+        for arm, q in zip(self.arms, q_l, strict=True):
+            arm.start(q)
+        self._torque[:] = 0.0
+        self.started = True
+
+    def intention(self, t: float) -> np.ndarray:
+        """The intended leader angles at ``t``, one row per arm: each arm's plan at
+        ``intent_period``, interpolated linearly in between (the hand's stiffness acts
+        every servo tick on a continuous intention)."""
+        if not self.started:
+            raise RuntimeError("start() the hands on the leaders first")
+        if not self._planned or t - self._t_last >= self.period - 1e-9:
+            self._previous[:] = self._target
+            for i, arm in enumerate(self.arms):
+                self._target[i] = arm.update(t, float(self._felt[i]))
+            if not self._planned:
+                self._previous[:] = self._target
+                self._planned = True
+            self._t_last = t
+        s = min((t - self._t_last) / self.period, 1.0)
+        out = self._target - self._previous
+        out *= s
+        out += self._previous
+        return out
+
+    def torque(self, t: float, q_l: np.ndarray, dq_l: np.ndarray) -> np.ndarray:
+        """Joint torque of each hand on its leader, ``K_h (q_int - q_l) - D_h dq_l``, one
+        row per arm (the array is reused: copy it to keep it)."""
+        if not self.started:
+            self.start(q_l)
+        # What a hand feels: the torque it last had to apply to the leader (moving a
+        # gravity-compensated leader freely takes little), smoothed over its reaction time.
+        if t - self._t_last >= self.period or not self._planned:
+            np.abs(self._torque).max(axis=1, out=self._push)
+            alpha = np.minimum(1.0, (t - self._t_last) / self._reaction)
+            self._felt += alpha * (self._push - self._felt)
+        torque = self.intention(t)
+        torque -= q_l
+        torque *= self.stiffness
+        torque -= self.damping * dq_l
+        self._torque[:] = torque
+        return self._torque

@@ -21,7 +21,7 @@ from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import PlatformConfig, SimPlatform, make_sim_session
 from teleguide.sim.monitor import Monitor, Outcome, SafetyLimits
-from teleguide.sim.operator import ArmOperator, OperatorParams, sample_operator
+from teleguide.sim.operator import ArmOperator, Hands, OperatorParams, sample_operator
 from teleguide.sim.scene import SIDES, SceneConfig, build_follower_scene
 from teleguide.sim.tasks import get_task
 from teleguide.sim.tasks.base import DOWN_Y, Task
@@ -144,6 +144,7 @@ def run_episode(
         )
         for s in SIDES
     }
+    hands = Hands([operators[s] for s in SIDES])
     monitor = Monitor(task, platform.model, scene, limits)
     observe_every = max(1, round(OBSERVE_PERIOD / platform.dt))
     tick = {"n": 0}
@@ -151,8 +152,8 @@ def run_episode(
     teleop = session.teleop
     is_intent = isinstance(teleop, IntentTeleoperator)
     features: list[np.ndarray] = []
-    keys = [(s, f"{s}_joint.pos", f"{s}_joint.vel") for s in SIDES]
-    tau_keys = [(s, f"{s}_joint.tau_ext") for s in SIDES]
+    squeeze = np.zeros(len(SIDES))
+    follower_arrays = session.robot.joint_arrays
 
     def operator_hook(t, leader, follower):
         if tick["n"] % observe_every == 0:
@@ -161,17 +162,18 @@ def run_episode(
                 site = platform.data.site(f"{s}_tcp")
                 operators[s].observe(t, {**seen, f"{s}_tcp": site.xpos.copy()})
         tick["n"] += 1
-        for s, pos, vel in keys:
-            q_l, dq_l = leader[pos], leader[vel]
-            if is_intent:  # nothing to feel: no leader under the hand
-                if operators[s].q_int is None:
-                    operators[s].start(q_l)
-                teleop.set_intent(s, operators[s].intention(t), operators[s].grip)
-            else:
-                tau, grip = operators[s].hand_torque(t, q_l, dq_l)
-                teleop.set_hand_torque(s, tau, TRIGGER_SQUEEZE * grip)
-                effort["sum"] += float(tau @ tau)
-        monitor.check_safety(t, {s: follower[k] for s, k in tau_keys}, platform.data)
+        if is_intent:  # nothing to feel: no leader under the hand
+            if not hands.started:
+                hands.start(np.stack([leader[f"{s}_joint.pos"] for s in SIDES]))
+            for s, q, arm in zip(SIDES, hands.intention(t), hands.arms, strict=True):
+                teleop.set_intent(s, q, arm.grip)
+        else:
+            tau = hands.torque(t, *teleop.joint_arrays())
+            for i, arm in enumerate(hands.arms):
+                squeeze[i] = TRIGGER_SQUEEZE * arm.grip
+            teleop.set_hand_torques(tau, squeeze)
+            effort["sum"] += float(np.vdot(tau, tau))
+        monitor.check_safety(t, follower_arrays()[2], platform.data)
 
     def policy_hook(frame):
         features.append(task.features(platform.model, platform.data))

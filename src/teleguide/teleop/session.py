@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from teleguide.robot.coupling import JointCoupling
+from teleguide.robot.coupling import JointCoupling, StackedCoupling
 from teleguide.teleop.interfaces import SIDES, Robot, Teleoperator
 from teleguide.teleop.methods import TeleopMethod
 
@@ -93,30 +93,39 @@ class Session:
 
     def __post_init__(self) -> None:
         self._command = {k: np.zeros(s) for k, s in self.robot.action_features.items()}
+        # Both arms as rows of one array on the servo path; the command's per-side
+        # velocity entries are views of its rows.
+        n = len(_KEYS)
+        self._stacked = StackedCoupling([self.couplings[s] for s, _, _, _ in _KEYS])
+        self._leader_pos, self._leader_vel = np.zeros((n, 7)), np.zeros((n, 7))
+        self._q_des, self._velocity, self._sent = (np.zeros((n, 7)) for _ in range(3))
+        for i, (_, _, vel, _) in enumerate(_KEYS):
+            self._command[vel] = self._velocity[i]
+        self._q_cmd: np.ndarray | None = None
         self._torque = {k: np.zeros(s) for k, s in self.teleop.feedback_features.items()}
         self.t = 0.0
         self.ticks = 0
         self._servo_per_policy = self.config.servo_per_policy
         # Running sum of the velocity commands over the open policy period.
-        self._period_sum = {vel: np.zeros(7) for _, _, vel, _ in _KEYS}
+        self._period_sum = np.zeros((n, 7))
         self._period_ticks = 0
-        self._q_cmd: dict[str, np.ndarray] = {}
 
     def follower_command(
         self, leader: Mapping[str, np.ndarray], follower: Mapping[str, np.ndarray]
     ) -> dict[str, np.ndarray]:
         """Joint-velocity command that makes each follower track its leader through S."""
-        k = self.config.tracking_gain
-        for side, pos, vel, grip in _KEYS:
-            S = self.couplings[side]
-            q_des = S.to_follower(leader[pos])
-            if side not in self._q_cmd:  # first tick: start from where the follower is
-                self._q_cmd[side] = np.array(follower[pos], dtype=float)
-            v = self._command[vel]
-            np.subtract(q_des, self._q_cmd[side], out=v)
-            v *= k
-            v += S.velocity_to_follower(leader[vel])
+        q_l, dq_l = self._leader_pos, self._leader_vel
+        for i, (_, pos, vel, grip) in enumerate(_KEYS):
+            q_l[i] = leader[pos]
+            dq_l[i] = leader[vel]
             self._command[grip][:] = leader[grip]
+        if self._q_cmd is None:  # first tick: start from where the follower is
+            self._q_cmd = np.stack([np.asarray(follower[pos], float) for _, pos, _, _ in _KEYS])
+        q_des = self._stacked.to_follower(q_l, out=self._q_des)
+        v = self._velocity
+        np.subtract(q_des, self._q_cmd, out=v)
+        v *= self.config.tracking_gain
+        v += self._stacked.gain * dq_l
         return self._command
 
     def tick(self) -> Frame | None:
@@ -134,14 +143,14 @@ class Session:
                 self.t, _copy(leader), _copy(follower), _copy(command), _copy(self._torque)
             )
             self.frames.append(frame)
-        for vel, total in self._period_sum.items():
-            total += command[vel]
+        self._period_sum += self._velocity
         self._period_ticks += 1
         self.method.adjust_command(command)  # after recording: frames keep the operator's
         sent = self.robot.send_action(command)
-        dt = self.config.servo_dt
-        for side, _, vel, _ in _KEYS:
-            self._q_cmd[side] += dt * sent[vel]
+        for i, (_, _, vel, _) in enumerate(_KEYS):
+            self._sent[i] = sent[vel]
+        self._sent *= self.config.servo_dt
+        self._q_cmd += self._sent
         self.teleop.send_feedback(self._torque)
         self.advance()
         self.ticks += 1
@@ -162,8 +171,7 @@ class Session:
         """Store the mean velocity command of the period the last frame opened."""
         if self.frames and self._period_ticks:
             command = self.frames[-1].command
-            for vel, total in self._period_sum.items():
-                np.divide(total, self._period_ticks, out=command[vel])
-        for total in self._period_sum.values():
-            total[:] = 0.0
+            for i, (_, _, vel, _) in enumerate(_KEYS):
+                np.divide(self._period_sum[i], self._period_ticks, out=command[vel])
+        self._period_sum[:] = 0.0
         self._period_ticks = 0
