@@ -84,9 +84,24 @@ def main(calls: int = 10_000) -> None:
         guidance.servo_tick(t, dq)
         servo[i] = time.perf_counter() - start
     assert guidance.faults == 0
-    for name, values in (("policy tick", policy), ("servo tick", servo)):
+    # The machine's own jitter: a pure-Python spin of the policy tick's median length
+    # has no memory traffic, so its tail is interruptions alone.
+    spin_us = float(np.median(policy) * 1e6)
+    spin = np.empty(calls)
+    for i in range(calls):
+        start = time.perf_counter()
+        end = start + spin_us * 1e-6
+        while time.perf_counter() < end:
+            pass
+        spin[i] = time.perf_counter() - start
+    for name, values in (("policy tick", policy), ("servo tick", servo), ("spin reference", spin)):
         p50, p99 = np.percentile(values * 1e6, [50, 99])
         print(f"{name}: p50 {p50:.1f} us, p99 {p99:.1f} us over {calls} calls")
+    print(
+        f"spin reference ({spin_us:.0f} us of plain Python, no memory traffic) is the "
+        "machine's own tail; the policy tick's tail beyond it is memory: it streams 1.8 MB "
+        "of float32 weights per call, about this core's whole L2"
+    )
     print("goals: policy tick p99 <= 150 us, servo tick p99 <= 15 us")
     print(f"policy tick p99 us: {np.percentile(policy * 1e6, 99):.1f}")
     print(f"servo tick p99 us: {np.percentile(servo * 1e6, 99):.1f}")

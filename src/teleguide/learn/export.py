@@ -44,11 +44,13 @@ class NumpyModel:
         actor = _layers(w, "actor.net.")
         t1, t2 = _layers(w, "critic.trunk1."), _layers(w, "critic.trunk2.")
         n = self.obs_dim
-        self._first_s = np.ascontiguousarray(
-            np.concatenate([actor[0][0], t1[0][0][:, :n], t2[0][0][:, :n]]).T
+        # First layer on the joined input [s, a]: the actor's rows for a are zero.
+        actor_first = np.concatenate(
+            [actor[0][0], np.zeros((len(actor[0][0]), len(w["norm.act_low"])), np.float32)], axis=1
         )
-        self._first_a = np.ascontiguousarray(np.concatenate([t1[0][0][:, n:], t2[0][0][:, n:]]).T)
+        self._first = np.ascontiguousarray(np.concatenate([actor_first, t1[0][0], t2[0][0]]).T)
         self._first_b = np.concatenate([actor[0][1], t1[0][1], t2[0][1]])
+        self._width = len(actor[0][1])
         self._hidden = [
             (
                 np.ascontiguousarray(np.stack([a[0].T, b[0].T, c[0].T])),
@@ -64,15 +66,14 @@ class NumpyModel:
         )
         self._q_heads = np.ascontiguousarray(self._heads[:2, :, None])  # (2, hidden, 1)
         self._q_bias = self._head_bias[:2, None].astype(np.float32)
-        self._inv_std = (1.0 / self.obs_std).astype(np.float32)
-        self._obs_low64, self._obs_high64 = (
-            x.astype(np.float64) for x in (self.obs_low, self.obs_high)
-        )
-        self._act_low64, self._act_high64 = (
-            x.astype(np.float64) for x in (self.act_low, self.act_high)
-        )
         self._act_mid = (0.5 * (self.act_high + self.act_low)).astype(np.float32)
         self._act_half = (0.5 * (self.act_high - self.act_low)).astype(np.float32)
+        # [s, a] is clipped to the training box (in float64, so that huge inputs cannot
+        # overflow), then standardised: s by the data's mean and std, a to [-1, 1].
+        self._low64 = np.concatenate([self.obs_low, self.act_low]).astype(np.float64)
+        self._high64 = np.concatenate([self.obs_high, self.act_high]).astype(np.float64)
+        self._offset = np.concatenate([self.obs_mean, self._act_mid]).astype(np.float32)
+        self._scale = np.concatenate([1.0 / self.obs_std, 1.0 / self._act_half]).astype(np.float32)
 
     @classmethod
     def load(cls, directory: Path | str) -> NumpyModel:
@@ -84,30 +85,26 @@ class NumpyModel:
         )
         return cls(load_file(directory / "model.safetensors"), config["q_bound"], calibration)
 
-    def _inputs(self, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Standardised observation and action in box units, both clipped to the
-        training range first (in float64, so that huge inputs cannot overflow)."""
-        s = np.maximum(np.asarray(s, dtype=np.float64), self._obs_low64)
-        s = np.minimum(s, self._obs_high64).astype(np.float32)
-        s -= self.obs_mean
-        s *= self._inv_std
-        u = np.maximum(np.asarray(a, dtype=np.float64), self._act_low64)
-        u = np.minimum(u, self._act_high64).astype(np.float32)
-        u -= self._act_mid
-        u /= self._act_half
-        return s, u
+    def _inputs(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """``[s, a]`` clipped to the training range, ``s`` standardised and ``a`` in
+        box units (float32, batch first)."""
+        x = np.concatenate([np.asarray(s, dtype=np.float64), np.asarray(a, dtype=np.float64)], 1)
+        np.maximum(x, self._low64, out=x)
+        np.minimum(x, self._high64, out=x)
+        x = x.astype(np.float32)
+        x -= self._offset
+        x *= self._scale
+        return x
 
     def evaluate(
         self, s: np.ndarray, a: np.ndarray, failure: bool = True
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         """``min(Q1, Q2)``, the failure probability (None unless ``failure``) and the
         actor's action, for raw observations ``s`` and actions ``a`` (batch first)."""
-        s_n, u = self._inputs(s, a)
-        h = s_n @ self._first_s  # (B, 3 hidden): actor, trunk 1, trunk 2
+        h = self._inputs(s, a) @ self._first  # (B, 3 hidden): actor, trunk 1, trunk 2
         h += self._first_b
-        width = self._first_a.shape[1] // 2
-        h[:, width:] += u @ self._first_a
         np.maximum(h, 0.0, out=h)
+        width = self._width
         h = h.reshape(len(h), 3, width).transpose(1, 0, 2)  # (3, B, hidden)
         for w, b in self._hidden:
             h = np.matmul(h, w)
