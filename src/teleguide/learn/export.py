@@ -43,7 +43,6 @@ class NumpyModel:
         # the critics), then the hidden layers stacked (3, n, n), then the outputs.
         actor = _layers(w, "actor.net.")
         t1, t2 = _layers(w, "critic.trunk1."), _layers(w, "critic.trunk2.")
-        n = self.obs_dim
         # First layer on the joined input [s, a]: the actor's rows for a are zero.
         actor_first = np.concatenate(
             [actor[0][0], np.zeros((len(actor[0][0]), len(w["norm.act_low"])), np.float32)], axis=1
