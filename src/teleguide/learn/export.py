@@ -39,8 +39,8 @@ class NumpyModel:
         self.act_low, self.act_high = w["norm.act_low"], w["norm.act_high"]
         self.obs_dim, self.act_dim = len(self.obs_mean), len(self.act_low)
         # Actor and both critic trunks run side by side, so that a batch-1 call is a few
-        # NumPy calls deep: the three first layers as one matmul on s (plus one on a for
-        # the critics), then the hidden layers stacked (3, n, n), then the outputs.
+        # NumPy calls deep: the three first layers as one matmul on [s, a], then the
+        # hidden layers stacked (3, n, n), then the outputs.
         actor = _layers(w, "actor.net.")
         t1, t2 = _layers(w, "critic.trunk1."), _layers(w, "critic.trunk2.")
         # First layer on the joined input [s, a]: the actor's rows for a are zero.
