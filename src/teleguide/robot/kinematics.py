@@ -66,13 +66,16 @@ class ArmKinematics:
         self._jacp = np.zeros((3, self.model.nv))
         self._jacr = np.zeros((3, self.model.nv))
 
-    def _set(self, q: np.ndarray) -> None:
+    def _checked(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.n,):
             raise ValueError(f"expected {self.n} joint angles, got shape {q.shape}")
         if not np.all(np.isfinite(q)):
             raise ValueError("joint angles must be finite")
-        self.data.qpos[self.qadr] = q
+        return q
+
+    def _set(self, q: np.ndarray) -> None:
+        self.data.qpos[self.qadr] = self._checked(q)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
 
@@ -86,6 +89,9 @@ class ArmKinematics:
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Geometric Jacobian (6, n): linear rows then angular rows, world-aligned."""
         self._set(q)
+        return self._site_jacobian()
+
+    def _site_jacobian(self) -> np.ndarray:
         mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.site_id)
         return np.vstack([self._jacp[:, self.dadr], self._jacr[:, self.dadr]])
 
@@ -113,7 +119,7 @@ class ArmKinematics:
         if target_pos.shape != (3,) or not np.all(np.isfinite(target_pos)):
             raise ValueError("target_pos must be a finite 3-vector")
         q = (
-            np.clip(np.asarray(q_init, dtype=float), self.lower, self.upper)
+            np.clip(self._checked(q_init), self.lower, self.upper)
             if q_init is not None
             else XARM7_HOME.copy()
         )
@@ -124,8 +130,14 @@ class ArmKinematics:
         quat, err_rot = np.zeros(4), np.zeros(3)
         pos_err = rot_err = np.inf
         lam2 = config.damping**2
+        eye_task = {3: lam2 * np.eye(3), 6: lam2 * np.eye(6)}
+        eye_joints = np.eye(self.n)
         for it in range(1, config.max_iters + 1):
-            jac = self.jacobian(q)
+            # q stays finite and of the right shape inside the loop: no checks per step.
+            self.data.qpos[self.qadr] = q
+            mujoco.mj_kinematics(self.model, self.data)
+            mujoco.mj_comPos(self.model, self.data)
+            jac = self._site_jacobian()
             err_pos = target_pos - self.data.site_xpos[self.site_id]
             pos_err = float(np.linalg.norm(err_pos))
             if target_quat is not None:
@@ -141,10 +153,10 @@ class ArmKinematics:
                 err, J = err_pos, jac[:3]
             if pos_err < config.pos_tol and rot_err < config.rot_tol:
                 return IKResult(q, pos_err, rot_err, it, True)
-            pinv = J.T @ np.linalg.inv(J @ J.T + lam2 * np.eye(J.shape[0]))
+            pinv = J.T @ np.linalg.inv(J @ J.T + eye_task[J.shape[0]])
             dq = pinv @ err
             if config.posture_gain > 0:
-                dq += (np.eye(self.n) - pinv @ J) @ self._posture_gradient(q, config)
+                dq += (eye_joints - pinv @ J) @ self._posture_gradient(q, config)
             step = np.max(np.abs(dq))
             if step > config.max_step:
                 dq *= config.max_step / step

@@ -311,12 +311,10 @@ class SimLeaderPair(Teleoperator):
         self._trigger_dofs = np.array([lm.jnt_dofadr[platform.trigger[s]] for s in SIDES])
         self._hand = np.zeros(self._hand_dofs.shape)
         self._squeeze = np.zeros(len(SIDES))
-        # Per side: where its hand and trigger act, and the rows holding them.
+        # Per side: where its hand and trigger act, and the row holding its torques.
         self._hand_plan = [
-            (fast_index(self._hand_dofs[i]), slice(t, t + 1), self._hand[i], squeeze)
-            for i, (t, squeeze) in enumerate(
-                zip(self._trigger_dofs.tolist(), self._squeeze.reshape(-1, 1), strict=True)
-            )
+            (fast_index(self._hand_dofs[i]), int(t), self._hand[i])
+            for i, t in enumerate(self._trigger_dofs.tolist())
         ]
         self.rejected_feedback = 0
 
@@ -377,15 +375,16 @@ class SimLeaderPair(Teleoperator):
             tau = np.where(np.isfinite(tau), tau, 0.0)
         np.minimum(tau, MAX_HAND_TORQUE, out=self._hand)
         np.maximum(self._hand, -MAX_HAND_TORQUE, out=self._hand)
-        squeeze = np.asarray(trigger_torques, dtype=float).reshape(self._squeeze.shape)
-        if not math.isfinite(float(squeeze.sum())):
-            squeeze = np.where(np.isfinite(squeeze), squeeze, 0.0)
-        np.minimum(squeeze, 1.0, out=self._squeeze)
-        np.maximum(self._squeeze, -1.0, out=self._squeeze)
+        if len(trigger_torques) != len(self._squeeze):
+            raise ValueError(
+                f"need {len(self._squeeze)} trigger torques, got {len(trigger_torques)}"
+            )
         applied = self.p.leader_data.qfrc_applied
-        for dofs, trigger, hand, squeeze in self._hand_plan:
+        for i, (dofs, trigger, hand) in enumerate(self._hand_plan):
             applied[dofs] = hand
-            applied[trigger] = squeeze
+            s = float(trigger_torques[i])
+            s = min(max(s, -1.0), 1.0) if math.isfinite(s) else 0.0
+            self._squeeze[i] = applied[trigger] = s
 
 
 def make_sim_session(

@@ -153,14 +153,14 @@ def run_episode(
     is_intent = isinstance(teleop, IntentTeleoperator)
     features: list[np.ndarray] = []
     squeeze = np.zeros(len(SIDES))
+    tcp_sites = [(s, platform.model.site(f"{s}_tcp").id) for s in SIDES]
     follower_arrays = session.robot.joint_arrays
 
     def operator_hook(t, leader, follower):
         if tick["n"] % observe_every == 0:
             seen = task.objects(platform.model, platform.data)
-            for s in SIDES:
-                site = platform.data.site(f"{s}_tcp")
-                operators[s].observe(t, {**seen, f"{s}_tcp": site.xpos.copy()})
+            for s, site in tcp_sites:
+                operators[s].observe(t, {**seen, f"{s}_tcp": platform.data.site_xpos[site].copy()})
         tick["n"] += 1
         if is_intent:  # nothing to feel: no leader under the hand
             if not hands.started:

@@ -25,22 +25,31 @@ class GravityCompensation:
         self.dofs = dofs
         self.gain = float(gain)
         self._qfrc = np.zeros(model.nv)
-        self._qadr = {s: fast_index(model.jnt_qposadr[model.dof_jntid[d]]) for s, d in dofs.items()}
-        self._dofs = {s: fast_index(d) for s, d in dofs.items()}
-        self.out = {side: np.zeros(len(d)) for side, d in dofs.items()}
+        # Per side: where its angles go, where its torques come from, the row it fills.
+        self._stacked = np.zeros((len(dofs), max(len(d) for d in dofs.values())))
+        self.out = {}
+        self._plan = []
+        for i, (side, d) in enumerate(dofs.items()):
+            row = self._stacked[i, : len(d)]
+            self.out[side] = row
+            self._plan.append(
+                (side, fast_index(model.jnt_qposadr[model.dof_jntid[d]]), fast_index(d), row)
+            )
 
     def update(self, qpos: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Compensation torque per side for leader joint angles ``qpos`` (non-finite
         angles give zero torque on that side rather than a wild one)."""
-        d, gains = self.data, {}
-        for side, adr in self._qadr.items():
+        d, bad = self.data, []
+        for side, adr, _, _ in self._plan:
             q = qpos[side]
-            ok = math.isfinite(q @ q)  # any NaN or inf poisons the dot product
-            d.qpos[adr] = q if ok else 0.0
-            gains[side] = self.gain if ok else 0.0
+            if math.isfinite(q @ q):  # any NaN or inf poisons the dot product
+                d.qpos[adr] = q
+            else:
+                d.qpos[adr] = 0.0
+                bad.append(side)
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_comPos(self.model, d)
         mujoco.mj_rne(self.model, d, 0, self._qfrc)
-        for side, dofs in self._dofs.items():
-            np.multiply(self._qfrc[dofs], gains[side], out=self.out[side])
+        for side, _, dofs, row in self._plan:
+            np.multiply(self._qfrc[dofs], self.gain if side not in bad else 0.0, out=row)
         return self.out
