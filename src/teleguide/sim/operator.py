@@ -316,11 +316,6 @@ class Hands:
         self._planned = False
         self.started = False
 
-    @property
-    def grips(self) -> list[float]:
-        """The trigger closure each hand holds."""
-        return [a.grip for a in self.arms]
-
     def start(self, q_l: np.ndarray) -> None:
         """Take hold of the leaders (or controllers) where they are, one row per arm."""
         for arm, q in zip(self.arms, q_l, strict=True):
@@ -355,6 +350,8 @@ class Hands:
             self.start(q_l)
         # What a hand feels: the torque it last had to apply to the leader (moving a
         # gravity-compensated leader freely takes little), smoothed over its reaction time.
+        # (Without the plan's 1e-9 tolerance: a tick that rounds short skips this update,
+        # as the calibrated operators always have.)
         if t - self._t_last >= self.period or not self._planned:
             np.abs(self._torque).max(axis=1, out=self._push)
             alpha = np.minimum(1.0, (t - self._t_last) / self._reaction)
