@@ -161,10 +161,9 @@ class Guidance:
         dq, want = self._dq, self._want
         dq[0], dq[1] = dq_leader[SIDES[0]], dq_leader[SIDES[1]]
         if active and math.isfinite(float(np.vdot(dq, dq))):
-            np.subtract(self._dq_des, dq, out=want)
-            want *= k_v
-            dq *= c.D_0
-            want -= dq
+            # K_v (dq_des - dq_l) - D_0 dq_l, as K_v dq_des - (K_v + D_0) dq_l
+            np.multiply(dq, -(k_v + c.D_0), out=want)
+            want += k_v * self._dq_des
             np.minimum(want, c.tau_max, out=want)
             np.maximum(want, -c.tau_max, out=want)
         else:
