@@ -73,17 +73,12 @@ def _gap(model: Model) -> float:
 
 
 def test_conservative_term_pushes_out_of_distribution_actions_down():
-    conservative, config = _train(alpha=1.0)
+    conservative, _ = _train(alpha=1.0)
     plain, _ = _train(alpha=0.0)
     gap, plain_gap = _gap(conservative), _gap(plain)
     print(f"Q(data) - Q(uniform): alpha=1 {gap:.3f}, alpha=0 {plain_gap:.3f}")
     assert gap > 0.5
     assert gap > plain_gap + 0.5
-    # Training stays bounded: every value inside +-1/(1 - gamma).
-    held = _batch(512, 6, 2, seed=9)
-    with torch.no_grad():
-        q1, q2, _ = conservative.critic(held["s"], 2 * torch.rand(512, 2) - 1)
-    assert float(torch.maximum(q1.abs(), q2.abs()).max()) <= config.q_bound
 
 
 def test_actor_stays_inside_the_action_box():

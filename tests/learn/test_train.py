@@ -5,12 +5,13 @@ from __future__ import annotations
 import csv
 import json
 import math
+from dataclasses import replace
 
 import pytest
 import torch
 from safetensors.torch import load_file
 
-from teleguide.learn.config import LearnConfig
+from teleguide.learn.cql import CQL
 from teleguide.learn.train import train
 
 
@@ -56,11 +57,14 @@ def test_outputs_and_determinism(collected, tmp_path, tiny):
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
-def test_resume_continues_exactly(collected, tmp_path, tiny):
+def test_resume_continues_exactly(collected, tmp_path, tiny, monkeypatch):
     train(collected, tmp_path / "full", tiny, progress=False)
-    half = LearnConfig(**{**tiny.__dict__, "steps": 10})
-    train(collected, tmp_path / "resumed", half, progress=False)
+    train(collected, tmp_path / "resumed", replace(tiny, steps=10), progress=False)
+    updates = []
+    update = CQL.update
+    monkeypatch.setattr(CQL, "update", lambda self, *a: updates.append(1) or update(self, *a))
     train(collected, tmp_path / "resumed", tiny, progress=False)
+    assert len(updates) == 10  # the second half only: training went on from step 10
     a, b = _weights(tmp_path / "full"), _weights(tmp_path / "resumed")
     assert all(torch.equal(a[k], b[k]) for k in a)
     log = (tmp_path / "resumed" / "losses.csv").read_text().splitlines()

@@ -34,10 +34,10 @@ class NumpyModel:
         w = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()}
         self.calibration = calibration
         self.q_bound = float(q_bound)
-        self.obs_mean, self.obs_std = w["norm.obs_mean"], w["norm.obs_std"]
-        self.obs_low, self.obs_high = w["norm.obs_low"], w["norm.obs_high"]
-        self.act_low, self.act_high = w["norm.act_low"], w["norm.act_high"]
-        self.obs_dim, self.act_dim = len(self.obs_mean), len(self.act_low)
+        obs_mean, obs_std = w["norm.obs_mean"], w["norm.obs_std"]
+        obs_low, obs_high = w["norm.obs_low"], w["norm.obs_high"]
+        act_low, act_high = w["norm.act_low"], w["norm.act_high"]
+        self.obs_dim, self.act_dim = len(obs_mean), len(act_low)
         # Actor and both critic trunks run side by side, so that a batch-1 call is a few
         # NumPy calls deep: the three first layers as one matmul on [s, a], then the
         # hidden layers stacked (3, n, n), then the outputs.
@@ -45,7 +45,7 @@ class NumpyModel:
         t1, t2 = _layers(w, "critic.trunk1."), _layers(w, "critic.trunk2.")
         # First layer on the joined input [s, a]: the actor's rows for a are zero.
         actor_first = np.concatenate(
-            [actor[0][0], np.zeros((len(actor[0][0]), len(w["norm.act_low"])), np.float32)], axis=1
+            [actor[0][0], np.zeros((len(actor[0][0]), self.act_dim), np.float32)], axis=1
         )
         self._first = np.ascontiguousarray(np.concatenate([actor_first, t1[0][0], t2[0][0]]).T)
         self._first_b = np.concatenate([actor[0][1], t1[0][1], t2[0][1]])
@@ -58,21 +58,19 @@ class NumpyModel:
             for a, b, c in zip(actor[1:-1], t1[1:], t2[1:], strict=True)
         ]
         self._actor_out = (np.ascontiguousarray(actor[-1][0].T), actor[-1][1])
-        heads = [w[f"critic.{h}.weight"][0] for h in ("head1", "head2", "fail_head")]
-        self._heads = np.stack(heads)  # Q1 on trunk 1, Q2 on trunk 2, failure on trunk 1
-        self._head_bias = np.array(
-            [w[f"critic.{h}.bias"][0] for h in ("head1", "head2", "fail_head")]
-        )
-        self._q_heads = np.ascontiguousarray(self._heads[:2, :, None])  # (2, hidden, 1)
-        self._q_bias = self._head_bias[:2, None].astype(np.float32)
-        self._act_mid = (0.5 * (self.act_high + self.act_low)).astype(np.float32)
-        self._act_half = (0.5 * (self.act_high - self.act_low)).astype(np.float32)
+        # Q1 on trunk 1, Q2 on trunk 2, the failure logit on trunk 1.
+        q_heads = [w[f"critic.{h}.weight"][0] for h in ("head1", "head2")]
+        self._q_heads = np.ascontiguousarray(np.stack(q_heads)[:, :, None])  # (2, hidden, 1)
+        self._q_bias = np.array([[w[f"critic.{h}.bias"][0]] for h in ("head1", "head2")])
+        self._fail = (w["critic.fail_head.weight"][0], w["critic.fail_head.bias"][0])
+        self._act_mid = 0.5 * (act_high + act_low)
+        self._act_half = 0.5 * (act_high - act_low)
         # [s, a] is clipped to the training box (in float64, so that huge inputs cannot
         # overflow), then standardised: s by the data's mean and std, a to [-1, 1].
-        self._low64 = np.concatenate([self.obs_low, self.act_low]).astype(np.float64)
-        self._high64 = np.concatenate([self.obs_high, self.act_high]).astype(np.float64)
-        self._offset = np.concatenate([self.obs_mean, self._act_mid]).astype(np.float32)
-        self._scale = np.concatenate([1.0 / self.obs_std, 1.0 / self._act_half]).astype(np.float32)
+        self._low64 = np.concatenate([obs_low, act_low]).astype(np.float64)
+        self._high64 = np.concatenate([obs_high, act_high]).astype(np.float64)
+        self._offset = np.concatenate([obs_mean, self._act_mid])
+        self._scale = np.concatenate([1.0 / obs_std, 1.0 / self._act_half])
 
     @classmethod
     def load(cls, directory: Path | str) -> NumpyModel:
@@ -121,7 +119,7 @@ class NumpyModel:
         q = q.min(0) * self.q_bound
         p = None
         if failure:
-            logit = h[1] @ self._heads[2] + self._head_bias[2]
+            logit = h[1] @ self._fail[0] + self._fail[1]
             p = 1.0 / (1.0 + np.exp(-logit))
         return q, p, pi
 
@@ -132,4 +130,4 @@ class NumpyModel:
 
     def act(self, s: np.ndarray) -> np.ndarray:
         """The actor's action for raw ``s``, inside the action box."""
-        return self.evaluate(s, np.zeros((len(s), self.act_dim), np.float32))[2]
+        return self.evaluate(s, np.zeros((len(s), self.act_dim), np.float32), failure=False)[2]

@@ -122,14 +122,14 @@ def evaluate(
     train: Transitions,
     held: Transitions,
     config: LearnConfig,
+    p_train: np.ndarray,
     out: Path | None = None,
 ) -> dict:
     """Held-out warning quality of ``1 - Q~`` and of the failure head, with the
     time-alone and logistic-regression references; thresholds come from the training
-    successes at the calibration quantile."""
+    successes at the calibration quantile (``p_train``: the failure head on ``train``)."""
     fps, horizon = dataset.fps, config.horizon
     frames = _failure_frames(dataset, held)
-    _, p_train = scores(model, train)
     q_held, p_held = scores(model, held)
     win = train.rewards > 0
 
@@ -250,7 +250,7 @@ def _train(dataset_dir, out_dir, config: LearnConfig, labels, progress: bool) ->
         board.close()
 
     model.eval()
-    q_train, _ = scores(model, train_t)
+    q_train, p_train = scores(model, train_t)
     calibration = calibrate(
         q_train,
         train_t.rewards > 0,
@@ -275,7 +275,7 @@ def _train(dataset_dir, out_dir, config: LearnConfig, labels, progress: bool) ->
         },
     )
     checkpoint.save(out, model.cpu(), info, calibration)
-    metrics = evaluate(model, calibration, dataset, train_t, held_t, config, out)
+    metrics = evaluate(model, calibration, dataset, train_t, held_t, config, p_train, out)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     return metrics
 

@@ -75,7 +75,11 @@ class ArmKinematics:
         return q
 
     def _set(self, q: np.ndarray) -> None:
-        self.data.qpos[self.qadr] = self._checked(q)
+        self._pose(self._checked(q))
+
+    def _pose(self, q: np.ndarray) -> None:
+        """Kinematics at angles already known to be valid."""
+        self.data.qpos[self.qadr] = q
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
 
@@ -133,10 +137,7 @@ class ArmKinematics:
         eye_task = {3: lam2 * np.eye(3), 6: lam2 * np.eye(6)}
         eye_joints = np.eye(self.n)
         for it in range(1, config.max_iters + 1):
-            # q stays finite and of the right shape inside the loop: no checks per step.
-            self.data.qpos[self.qadr] = q
-            mujoco.mj_kinematics(self.model, self.data)
-            mujoco.mj_comPos(self.model, self.data)
+            self._pose(q)  # q stays finite and of its shape in here: no checks per step
             jac = self._site_jacobian()
             err_pos = target_pos - self.data.site_xpos[self.site_id]
             pos_err = float(np.linalg.norm(err_pos))

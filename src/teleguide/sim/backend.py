@@ -307,14 +307,12 @@ class SimLeaderPair(Teleoperator):
             s: lm.actuator_ctrlrange[platform.leader_motors[s], 1].copy() for s in SIDES
         }
         self._tau_min = {s: -v for s, v in self._tau_max.items()}
-        self._hand_dofs = np.stack([platform.dadr(lm, platform.leader_joints[s]) for s in SIDES])
-        self._trigger_dofs = np.array([lm.jnt_dofadr[platform.trigger[s]] for s in SIDES])
-        self._hand = np.zeros(self._hand_dofs.shape)
+        self._hand = np.zeros(self._didx.shape)
         self._squeeze = np.zeros(len(SIDES))
         # Per side: where its hand and trigger act, and the row holding its torques.
         self._hand_plan = [
-            (fast_index(self._hand_dofs[i]), int(t), self._hand[i])
-            for i, t in enumerate(self._trigger_dofs.tolist())
+            (fast_index(self._didx[i]), int(lm.jnt_dofadr[platform.trigger[s]]), self._hand[i])
+            for i, s in enumerate(SIDES)
         ]
         self.rejected_feedback = 0
 

@@ -25,16 +25,12 @@ class GravityCompensation:
         self.dofs = dofs
         self.gain = float(gain)
         self._qfrc = np.zeros(model.nv)
-        # Per side: where its angles go, where its torques come from, the row it fills.
-        self._stacked = np.zeros((len(dofs), max(len(d) for d in dofs.values())))
-        self.out = {}
-        self._plan = []
-        for i, (side, d) in enumerate(dofs.items()):
-            row = self._stacked[i, : len(d)]
-            self.out[side] = row
-            self._plan.append(
-                (side, fast_index(model.jnt_qposadr[model.dof_jntid[d]]), fast_index(d), row)
-            )
+        self.out = {side: np.zeros(len(d)) for side, d in dofs.items()}
+        # Per side: where its angles go, where its torques come from, the array it fills.
+        self._plan = [
+            (side, fast_index(model.jnt_qposadr[model.dof_jntid[d]]), fast_index(d), self.out[side])
+            for side, d in dofs.items()
+        ]
 
     def update(self, qpos: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Compensation torque per side for leader joint angles ``qpos`` (non-finite
