@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from teleguide.data.labels import failure_within, load_labels, step_rewards
+from teleguide.data.labels import Label, failure_within, load_labels, step_rewards
 from teleguide.data.lerobot import DatasetError
 from teleguide.data.reader import load_dataset
 from teleguide.data.transitions import build_transitions
@@ -83,3 +83,9 @@ def test_transitions_follow_the_episodes(collected):
             assert set(t.rewards[rows]) == {-1.0}
     held = t.select(t.episode_index == 0)
     assert len(held) == dataset.episodes[0]["length"]
+
+
+def test_a_failure_without_a_known_frame_fails_at_its_last_frame():
+    assert Label(True).failure_at(10) is None
+    assert Label(False, 4).failure_at(10) == 4
+    assert Label(False).failure_at(10) == 9

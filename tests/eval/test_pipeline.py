@@ -60,7 +60,9 @@ def test_every_output_exists_and_parses(demo):
         assert (ev / png).read_bytes()[:4] == b"\x89PNG"
     report = (ev / "report.md").read_text()
     assert "Table I" in report and "AUROC" in report
-    assert results["results"]["peg_insert"]["ours"]["mean_g"] >= 0.0
+    peg = results["results"]["peg_insert"]
+    assert peg["ours"]["mean_abs_a_minus_a_tele"] > 0.0  # the assisted path ran its actor
+    assert peg["factr"]["mean_abs_a_minus_a_tele"] == 0.0 and peg["factr"]["mean_g"] == 0.0
     assert np.isnan(results["results"]["peg_insert"]["vr"]["operator_effort"])
 
 

@@ -2,25 +2,25 @@
 
 from __future__ import annotations
 
-from collections import Counter
 from pathlib import Path
 
+from teleguide.data.labels import outcome_counts
 from teleguide.data.reader import Dataset
 from teleguide.data.schema import CONTACT, STATE
 
 
 def summarize_dataset(dataset: Dataset) -> dict:
     """Episodes, frames, outcomes by cause and by skill, and the features."""
-    outcomes = Counter("success" if lab.success else "failure" for lab in dataset.labels.values())
-    causes = Counter(
-        e.get("cause", "unknown")
-        for e in dataset.episodes
-        if not dataset.labels[e["episode_index"]].success
+    counts = outcome_counts(
+        [
+            (
+                dataset.labels[e["episode_index"]].success,
+                str(e.get("cause", "unknown")),
+                str(e.get("skill", "unknown")),
+            )
+            for e in dataset.episodes
+        ]
     )
-    by_skill: dict[str, dict[str, int]] = {}
-    for e in dataset.episodes:
-        entry = by_skill.setdefault(str(e.get("skill", "unknown")), {"successes": 0, "failures": 0})
-        entry["successes" if dataset.labels[e["episode_index"]].success else "failures"] += 1
     return {
         "root": str(dataset.root),
         "episodes": len(dataset.episodes),
@@ -28,10 +28,7 @@ def summarize_dataset(dataset: Dataset) -> dict:
         "fps": dataset.fps,
         "hours": dataset.num_frames / dataset.fps / 3600,
         "tasks": sorted(dataset.tasks.values()),
-        "successes": outcomes["success"],
-        "failures": outcomes["failure"],
-        "causes": dict(causes.most_common()),
-        "by_skill": dict(sorted(by_skill.items())),
+        **counts,
         "features": {k: f["shape"] for k, f in dataset.features.items()},
     }
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import json
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +27,13 @@ class Label:
 
     success: bool
     failure_frame: int | None = None  # first irreversible event; None if unknown or none
+
+    def failure_at(self, length: int) -> int | None:
+        """The failure frame of an episode of ``length`` frames (its last frame when a
+        failure's frame is unknown); None for a success."""
+        if self.success:
+            return None
+        return length - 1 if self.failure_frame is None else self.failure_frame
 
 
 def step_rewards(length: int, success: bool) -> np.ndarray:
@@ -98,3 +106,20 @@ def _parse(path: Path, index, outcome, frame) -> tuple[int, Label]:
         return index, Label(success, int(frame))
     except (TypeError, ValueError):
         raise DatasetError(f"{path}: episode {index}: failure frame {frame!r}") from None
+
+
+def outcome_counts(episodes: list[tuple[bool, str, str]]) -> dict:
+    """Successes, failures, failure causes (most common first) and outcomes by skill,
+    from one ``(success, cause, skill)`` per episode."""
+    causes = Counter(cause for success, cause, _ in episodes if not success)
+    by_skill: dict[str, dict[str, int]] = {}
+    for success, _, skill in episodes:
+        entry = by_skill.setdefault(skill, {"successes": 0, "failures": 0})
+        entry["successes" if success else "failures"] += 1
+    successes = sum(success for success, _, _ in episodes)
+    return {
+        "successes": successes,
+        "failures": len(episodes) - successes,
+        "causes": dict(causes.most_common()),
+        "by_skill": dict(sorted(by_skill.items())),
+    }

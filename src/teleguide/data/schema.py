@@ -37,20 +37,6 @@ LEADER_TORQUE = "observation.leader_torque"
 ACTION = "action"
 REWARD, DONE, SUCCESS = "next.reward", "next.done", "next.success"
 INDEX_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
-EPISODE_COLUMNS = (  # ours, beside LeRobot's own episode columns
-    "outcome",
-    "cause",
-    "failure_frame",
-    "event_time_s",
-    "duration_s",
-    "task",
-    "method",
-    "skill",
-    "operators",
-    "seed",
-    "detail",
-    "operator",
-)
 
 
 def _joints(side: str, prefix: str, quantity: str) -> list[str]:

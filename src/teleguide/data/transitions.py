@@ -57,11 +57,7 @@ def build_transitions(
         act = frames[action_key].reshape(len(obs), -1).astype(np.float32)
         n = len(obs)
         label = dataset.labels[index]
-        failure = (
-            None
-            if label.success
-            else (n - 1 if label.failure_frame is None else label.failure_frame)
-        )
+        failure = label.failure_at(n)
         following = np.minimum(np.arange(n) + 1, n - 1)
         dones = np.zeros(n, dtype=np.float32)
         dones[-1] = 1.0

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from teleguide.data.schema import action_slices
 from teleguide.sim.rollout import ASSIST_METHODS, METHODS, run_episode
 from teleguide.sim.tasks import TASKS
 
@@ -90,8 +91,9 @@ def run_trial(job: tuple[str, str, int, str, int, str | None]) -> TrialRecord:
     f = episode.frames
     if "assist.g" in f:
         g = f["assist.g"]
-        tele = np.concatenate([f[f"action.{s}_joint.vel"] for s in ("left", "right")], 1)
-        actor = np.concatenate([f["assist.a_assist"][:, :7], f["assist.a_assist"][:, 8:15]], 1)
+        joints = np.r_[tuple(action_slices().values())]  # both arms' joint velocities
+        tele = np.concatenate([f[f"action.{s}_joint.vel"] for s in action_slices()], 1)
+        actor = f["assist.a_assist"][:, joints]
         mean_g, above = float(g.mean()), float(np.mean(g > 0.5))
         departure = float(np.abs(actor - tele).mean())
     else:

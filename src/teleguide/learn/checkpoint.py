@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import platform
-from dataclasses import asdict, fields
+from dataclasses import asdict
 from importlib import metadata
 from pathlib import Path
 
@@ -105,12 +105,6 @@ def load(directory: Path | str) -> tuple[Model, dict, Calibration]:
     model = build_model(info)
     _check_and_load(model, directory / "model.safetensors")
     return model.eval(), info, calibration
-
-
-def learn_config(info: dict) -> LearnConfig:
-    """The :class:`LearnConfig` recorded in ``config.json``."""
-    known = {f.name for f in fields(LearnConfig)}
-    return LearnConfig(**{k: v for k, v in info["learn"].items() if k in known})
 
 
 def save_training_state(directory: Path, learner: CQL, step: int, generator: torch.Generator):

@@ -103,16 +103,10 @@ def _per_episode(t: Transitions, values: np.ndarray) -> list[np.ndarray]:
 
 
 def _failure_frames(dataset: Dataset, t: Transitions) -> list[int | None]:
-    out = []
-    for e in np.unique(t.episode_index):
-        label = dataset.labels[int(e)]
-        n = int((t.episode_index == e).sum())
-        out.append(
-            None
-            if label.success
-            else (n - 1 if label.failure_frame is None else label.failure_frame)
-        )
-    return out
+    episodes, lengths = np.unique(t.episode_index, return_counts=True)
+    return [
+        dataset.labels[int(e)].failure_at(int(n)) for e, n in zip(episodes, lengths, strict=True)
+    ]
 
 
 def evaluate(

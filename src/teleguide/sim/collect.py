@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from teleguide.data.labels import outcome_counts
 from teleguide.data.schema import episode_frames, episode_record, features
 from teleguide.data.writer import DatasetWriter
 from teleguide.sim.rollout import ASSIST_METHODS, METHODS, Episode, run_episode
@@ -51,27 +51,21 @@ class CollectConfig:
             raise ValueError("episodes and workers must be >= 1")
 
 
-def _run(args: tuple[str, str, str, int, Path | None]) -> tuple[int, dict[str, np.ndarray], dict]:
+def _run(args: tuple[str, str, str, int, Path | None]) -> tuple[dict[str, np.ndarray], dict]:
     task, method, operators, seed, model = args
     episode: Episode = run_episode(task, method, operators, seed, model=model)
-    return seed, episode_frames(episode), episode_record(episode, operators)
+    return episode_frames(episode), episode_record(episode, operators)
 
 
 def summarize(summaries: list[dict]) -> dict:
     """Counts of outcomes, causes and outcomes by skill."""
-    causes = Counter(s["cause"] for s in summaries if s["outcome"] == "failure")
-    by_skill: dict[str, dict[str, int]] = {}
-    for s in summaries:
-        entry = by_skill.setdefault(s["skill"], {"successes": 0, "failures": 0})
-        entry["successes" if s["outcome"] == "success" else "failures"] += 1
-    successes = sum(s["outcome"] == "success" for s in summaries)
+    counts = outcome_counts(
+        [(s["outcome"] == "success", s["cause"], s["skill"]) for s in summaries]
+    )
     durations = [s["duration_s"] for s in summaries]
     return {
         "episodes": len(summaries),
-        "successes": successes,
-        "failures": len(summaries) - successes,
-        "causes": dict(sorted(causes.items())),
-        "by_skill": dict(sorted(by_skill.items())),
+        **counts,
         "simulated_seconds": float(np.sum(durations)) if durations else 0.0,
     }
 
@@ -103,7 +97,7 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
         pool = mp.get_context("spawn").Pool(min(config.workers, len(jobs)))
         results = pool.imap(_run, jobs)  # in order: the dataset's episodes follow the seeds
     try:
-        for _, frames, record in results:
+        for frames, record in results:
             writer.add_episode(frames, task.description, record)
             bar.update()
             bar.set_postfix(success=sum(e["outcome"] == "success" for e in writer.episodes))

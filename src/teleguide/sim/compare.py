@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 from collections import Counter
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 from tqdm import tqdm
@@ -33,9 +32,9 @@ class Trial:
         return self.cause == "success"
 
 
-def _run(job: tuple[str, str, str, int, str | None]) -> Trial:
-    task, method, skill, seed, model = job
-    episode = run_episode(task, method, skill, seed, model=model)
+def _run(job: tuple[str, str, str, int]) -> Trial:
+    task, method, skill, seed = job
+    episode = run_episode(task, method, skill, seed)
     return Trial(task, method, skill, seed, episode.outcome.cause, episode.outcome.time)
 
 
@@ -47,17 +46,11 @@ def compare(
     seed: int = 10_000,
     workers: int = 2,
     progress: bool = True,
-    models: Mapping[str, str] | None = None,
 ) -> list[Trial]:
-    """Run every task x method x skill x trial; returns the trials in job order.
-    ``models`` maps a task to the checkpoint its assisted methods use."""
-    models = models or {}
+    """Run every task x method x skill x trial; returns the trials in job order
+    (assisted methods are evaluated with their models by :mod:`teleguide.eval`)."""
     jobs = [
-        (t, m, s, seed + i, models.get(t))
-        for t in tasks
-        for m in methods
-        for s in skills
-        for i in range(trials)
+        (t, m, s, seed + i) for t in tasks for m in methods for s in skills for i in range(trials)
     ]
     if workers == 1:
         return [_run(j) for j in tqdm(jobs, disable=not progress)]
