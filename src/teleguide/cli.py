@@ -48,8 +48,7 @@ def evaluate(
     """Every task x method x trial with held-out operators (resumable); writes
     results.json, table.md/.csv/.tex, the figures and report.md. ``--protocol paper``:
     every task, 40 trials per task and method."""
-    from teleguide.eval.pipeline import paper_protocol
-    from teleguide.eval.protocol import EvalConfig
+    from teleguide.eval.protocol import EvalConfig, paper_protocol
     from teleguide.eval.protocol import evaluate as run
     from teleguide.eval.report import markdown_table, write_report
 

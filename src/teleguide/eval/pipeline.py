@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 from teleguide.eval.protocol import EvalConfig, evaluate
@@ -91,10 +91,3 @@ def run_pipeline(config: PipelineConfig, progress: bool = True) -> dict:
     print(f"\n{markdown_table(data['results'], list(config.tasks), list(config.methods))}")
     print(f"\nreport: {out / 'evaluate' / 'report.md'} ({time.perf_counter() - start:.0f} s)")
     return data
-
-
-def paper_protocol(config: EvalConfig) -> EvalConfig:
-    """Every available task, 40 trials per task and method, as in the paper."""
-    from teleguide.sim.tasks import TASKS
-
-    return replace(config, tasks=tuple(TASKS), trials=40)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing as mp
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -171,3 +171,8 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
         for m in config.methods
         for i in range(config.trials)
     ]
+
+
+def paper_protocol(config: EvalConfig) -> EvalConfig:
+    """Every available task, 40 trials per task and method, as in the paper."""
+    return replace(config, tasks=tuple(TASKS), trials=40)
