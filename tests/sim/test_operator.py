@@ -114,3 +114,42 @@ def _bias(skill, seed):
     rng = np.random.default_rng(seed)
     op = ArmOperator(sample_operator(skill, seed), _script(), None, None, BASE, np.eye(3), rng)
     return op.bias
+
+
+def _progress_under(offset, seconds=0.8):
+    """Segment progress of an expert hand whose leader is held at the intention plus
+    ``offset(travel)`` (rad), as by something pushing on it."""
+    kin = ArmKinematics()
+    _, rot = kin.fk(XARM7_HOME)
+    coupling = make_sim_session("gello")[0].couplings["left"]
+    op = ArmOperator(
+        SKILLS["expert"], _script(), coupling, kin, BASE, rot, np.random.default_rng(0)
+    )
+    hand = Hands([op])
+    q = coupling.to_leader(XARM7_HOME)[None].copy()
+    for tick in range(int(seconds / 0.002)):
+        t = 0.002 * tick
+        op.observe(t, {"thing": OBJECT})
+        intended = q + hand.torque(t, q, np.zeros((1, 7))) / op.p.stiffness
+        if op.index >= 0:
+            q = intended + offset(op.travel)
+    assert op.index == 0  # still on the first segment: the progress below compares
+    return op._tau
+
+
+@pytest.mark.parametrize("push", ["along", "across"])
+def test_only_a_push_against_the_hands_travel_holds_it_back(push):
+    """Resistance is what blocks the hand: a leader held back along the hand's path stops
+    it pressing on; one pulled along or pushed across the path does not."""
+    stretch = 0.6 / SKILLS["expert"].stiffness  # rad: a 0.6 Nm push on the hand's spring
+    free = _progress_under(lambda travel: 0.0)
+    blocked = _progress_under(lambda travel: -stretch * travel / np.abs(travel).max())
+
+    def moved(travel):
+        if push == "along":
+            return stretch * travel / np.abs(travel).max()
+        side = np.roll(travel, 1) - travel * (np.roll(travel, 1) @ travel)
+        return stretch * side / np.abs(side).max()
+
+    assert blocked < 0.5 * free
+    assert _progress_under(moved) == pytest.approx(free, rel=0.05)

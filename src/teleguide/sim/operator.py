@@ -167,6 +167,9 @@ class ArmOperator:
         self._path = np.zeros((1, 7))
         self._goal_shift = np.zeros(7)
         self._tau = self._seg_T = 0.0  # progress along the current segment, its duration
+        # Unit direction (leader joints) the hand means to travel in now: what it pushes
+        # along when something blocks it.
+        self.travel = np.zeros(7)
         self._t_last = 0.0
         self._next_look = 0.0
 
@@ -279,8 +282,13 @@ class ArmOperator:
             s = min_jerk(self._tau / self._seg_T)
             u = s * (len(self._path) - 1)
             k = min(int(u), len(self._path) - 2) if len(self._path) > 1 else 0
-            knot = self._path[k] + (u - k) * (self._path[k + 1] - self._path[k])
+            step = self._path[k + 1] - self._path[k]
+            knot = self._path[k] + (u - k) * step
             self.q_int = knot + s * self._goal_shift
+            tangent = step * (len(self._path) - 1) + self._goal_shift
+            norm = float(np.linalg.norm(tangent))
+            if norm > 1e-9:
+                self.travel = tangent / norm
             if self._tau >= self._seg_T + self._grip_shift[self.index]:
                 self.grip = self.script[self.index].grip
         phase = self._tremor_w * t
@@ -312,6 +320,8 @@ class Hands:
         self._previous, self._target = np.zeros((n, 7)), np.zeros((n, 7))
         self._torque, self._felt = np.zeros((n, 7)), np.zeros(n)
         self._push = np.zeros(n)
+        self._travel = np.zeros((n, 7))  # each arm's direction of travel, unit rows
+        self._travel_peak = np.zeros(n)  # max |travel| per row
         self._t_last = 0.0  # when the arms last planned (they plan together)
         self._planned = False
         self.started = False
@@ -333,6 +343,8 @@ class Hands:
             self._previous[:] = self._target
             for i, arm in enumerate(self.arms):
                 self._target[i] = arm.update(t, float(self._felt[i]))
+                self._travel[i] = arm.travel
+            np.abs(self._travel).max(axis=1, out=self._travel_peak)
             if not self._planned:
                 self._previous[:] = self._target
                 self._planned = True
@@ -348,12 +360,17 @@ class Hands:
         row per arm (the array is reused: copy it to keep it)."""
         if not self.started:
             self.start(q_l)
-        # What a hand feels: the torque it last had to apply to the leader (moving a
-        # gravity-compensated leader freely takes little), smoothed over its reaction time.
+        # What a hand feels as resistance: the part of the torque it last had to apply
+        # that pushes along its own direction of travel (moving a gravity-compensated
+        # leader freely takes little), in the same per-joint peak as the torque itself,
+        # smoothed over its reaction time. A push across its path or a pull along it
+        # displaces the hand against its stiffness but does not block it.
         # (Without the plan's 1e-9 tolerance: a tick that rounds short skips this update,
         # as the calibrated operators always have.)
         if t - self._t_last >= self.period or not self._planned:
-            np.abs(self._torque).max(axis=1, out=self._push)
+            np.einsum("ij,ij->i", self._torque, self._travel, out=self._push)
+            np.maximum(self._push, 0.0, out=self._push)
+            self._push *= self._travel_peak
             alpha = np.minimum(1.0, (t - self._t_last) / self._reaction)
             self._felt += alpha * (self._push - self._felt)
         torque = self.intention(t)
