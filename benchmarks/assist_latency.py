@@ -1,11 +1,12 @@
 """Assistance latency at batch 1: the policy tick and the servo tick, both arms.
 
 The policy tick is the observation built from the leader/follower readings and object
-features, the actor and both critics from the NumPy export (3x256 MLPs), the score's
-normalisation, the intensity and the leader reference mapping. The servo tick is the
-impedance law with its filter and limits. 10k calls each; goals p99 <= 150 us (policy)
-and <= 15 us (servo). The last two lines read ``policy tick p99 us: <n>`` and
-``servo tick p99 us: <n>``.
+features, the actor and both critics from the NumPy export (the default network size of
+:class:`LearnConfig`), the score's normalisation, the intensity and the leader reference
+mapping. The servo tick is the impedance law with its filter and limits. 10k calls each;
+goals p99 <= 150 us (policy) and <= 15 us (servo). The policy tick is also timed with
+3x256 networks, side by side, for reference. The last two lines read ``policy tick p99 us:
+<n>`` and ``servo tick p99 us: <n>``, for the default networks.
 """
 
 from __future__ import annotations
@@ -32,9 +33,8 @@ from teleguide.learn.networks import Model
 SIDES = ("left", "right")
 
 
-def main(calls: int = 10_000) -> None:
-    config = LearnConfig(hidden=256, depth=3)
-    env_dim = 14
+def _guidance(config: LearnConfig, env_dim: int) -> tuple[Guidance, int]:
+    """Guidance on an exported model of ``config``'s size, and its weight bytes."""
     obs_dim, act_dim = 60 + env_dim, 16
     torch.manual_seed(0)
     model = Model(obs_dim, act_dim, config.hidden, config.depth, config.q_bound)
@@ -48,6 +48,23 @@ def main(calls: int = 10_000) -> None:
         )
         bundle = NumpyModel.load(tmp)
     guidance = Guidance(bundle, GuidanceConfig(), action_slices(), {s: np.ones(7) for s in SIDES})
+    return guidance, 4 * sum(p.numel() for p in model.parameters())
+
+
+def _time(calls: int, fn) -> np.ndarray:
+    for _ in range(200):  # warm-up
+        fn()
+    out = np.empty(calls)
+    for i in range(calls):
+        start = time.perf_counter()
+        fn()
+        out[i] = time.perf_counter() - start
+    return out
+
+
+def main(calls: int = 10_000) -> None:
+    env_dim = 14
+    default = LearnConfig()
     rng = np.random.default_rng(0)
     leader = {
         f"{s}_{k}": rng.normal(size=n)
@@ -66,44 +83,40 @@ def main(calls: int = 10_000) -> None:
     }
     environment = rng.normal(size=env_dim)
     dq = {s: rng.normal(size=7) * 0.1 for s in SIDES}
+    ticks = {}
+    sizes = {"default": default, "3x256": LearnConfig(hidden=256, depth=3)}
+    for name, config in sizes.items():
+        guidance, weight_bytes = _guidance(config, env_dim)
 
-    def policy_tick(t):
-        obs = observation_vector(leader, follower, environment)
-        return guidance.policy_tick(t, obs, action_vector(command))
+        def policy_tick(guidance=guidance):
+            obs = observation_vector(leader, follower, environment)
+            guidance.policy_tick(0.0, obs, action_vector(command))
 
-    policy, servo = np.empty(calls), np.empty(calls)
-    for _ in range(200):  # warm-up
-        policy_tick(0.0)
-        guidance.servo_tick(0.0, dq)
-    for i in range(calls):
-        t = i * 0.002
-        start = time.perf_counter()
-        policy_tick(t)
-        policy[i] = time.perf_counter() - start
-        start = time.perf_counter()
-        guidance.servo_tick(t, dq)
-        servo[i] = time.perf_counter() - start
-    assert guidance.faults == 0
-    # The machine's own jitter: a pure-Python spin of the policy tick's median length
-    # has no memory traffic, so its tail is interruptions alone.
-    spin_us = float(np.median(policy) * 1e6)
-    spin = np.empty(calls)
-    for i in range(calls):
-        start = time.perf_counter()
-        end = start + spin_us * 1e-6
+        ticks[name] = (_time(calls, policy_tick), weight_bytes, config)
+        if name == "default":
+            servo = _time(calls, lambda guidance=guidance: guidance.servo_tick(0.0, dq))
+        assert guidance.faults == 0
+    # The machine's own jitter: a pure-Python spin of the default policy tick's median
+    # length has no memory traffic, so its tail is interruptions alone.
+    spin_us = float(np.median(ticks["default"][0]) * 1e6)
+
+    def spin():
+        end = time.perf_counter() + spin_us * 1e-6
         while time.perf_counter() < end:
             pass
-        spin[i] = time.perf_counter() - start
-    for name, values in (("policy tick", policy), ("servo tick", servo), ("spin reference", spin)):
+
+    rows = [
+        (f"policy tick, {c.depth}x{c.hidden} networks ({b / 1e6:.2f} MB)", v)
+        for v, b, c in ticks.values()
+    ]
+    rows += [("servo tick", servo), (f"spin reference ({spin_us:.0f} us)", _time(calls, spin))]
+    for name, values in rows:
         p50, p99 = np.percentile(values * 1e6, [50, 99])
         print(f"{name}: p50 {p50:.1f} us, p99 {p99:.1f} us over {calls} calls")
-    print(
-        f"spin reference ({spin_us:.0f} us of plain Python, no memory traffic) is the "
-        "machine's own tail; the policy tick's tail beyond it is memory: it streams 1.8 MB "
-        "of float32 weights per call, about this core's whole L2"
-    )
+    p99 = {name: np.percentile(v * 1e6, 99) for name, (v, _, _) in ticks.items()}
+    print(f"policy tick p99, 3x256 over default: {p99['3x256'] / p99['default']:.2f}x")
     print("goals: policy tick p99 <= 150 us, servo tick p99 <= 15 us")
-    print(f"policy tick p99 us: {np.percentile(policy * 1e6, 99):.1f}")
+    print(f"policy tick p99 us: {p99['default']:.1f}")
     print(f"servo tick p99 us: {np.percentile(servo * 1e6, 99):.1f}")
 
 

@@ -10,7 +10,10 @@ class LearnConfig:
     """Critic, actor, calibration and training-loop settings."""
 
     # Networks.
-    hidden: int = 256  # units per hidden layer
+    # Units per hidden layer. 128, not 256: the assistance evaluates the actor and both
+    # critics every policy tick, and 3x128 weights (0.5 MB) stay in a core's L2 where
+    # 3x256 (1.8 MB) do not; held-out failure prediction is about the same (README).
+    hidden: int = 128
     depth: int = 3  # hidden layers per MLP (critic trunks and actor)
     # Bellman target y = r + gamma * Q_target(s', a'_data). With r = +-1 at every step,
     # |Q| <= 1 / (1 - gamma); 0.95 looks about 20 frames (0.8 s at 25 fps) ahead.
