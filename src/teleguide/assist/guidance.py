@@ -34,7 +34,10 @@ class GuidanceConfig:
     """Algorithm 2's parameters, with the paper's names (leader joints are small servos)."""
 
     K_min: float = 0.0  # Nm s/rad, stiffness of the velocity attractor when safe
-    K_max: float = 0.3  # Nm s/rad, when the score says failure
+    # Nm s/rad, when the score says failure. 1, above the SPEC's 0.2-0.5 starting range:
+    # chosen on validation operators, where 0.3 left more peg jams than 1, and 2 did no
+    # better (README, closed loop).
+    K_max: float = 1.0
     D_0: float = 0.02  # Nm s/rad, constant damping
     tau_max: float = 0.8  # Nm per joint
     tau_rate: float = 15.0  # Nm/s per joint

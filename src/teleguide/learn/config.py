@@ -33,9 +33,10 @@ class LearnConfig:
     critic_lr: float = 3e-4
     # Actor: -Q(s, pi(s)) / mean|Q| + lambda_anchor ||pi(s) - a_tele||^2 + beta ||pi(s)||^2,
     # actions in normalised units; dividing Q by its batch mean magnitude makes the
-    # anchor weight mean the same on every task.
+    # anchor weight mean the same on every task. 0.3, chosen on validation operators: guided
+    # by its actor, more peg insertions succeeded than with 1 or 0.1 (README, closed loop).
     actor_lr: float = 1e-4
-    lambda_anchor: float = 1.0
+    lambda_anchor: float = 0.3
     beta: float = 1e-3
     # Calibration: Q_min, Q_max at robust quantiles of Q(s, a_data) over the training
     # set; tau at a low quantile of the normalised score over successful trajectories.
