@@ -51,15 +51,19 @@ def _guidance(config: LearnConfig, env_dim: int) -> tuple[Guidance, int]:
     return guidance, 4 * sum(p.numel() for p in model.parameters())
 
 
-def _time(calls: int, fn) -> np.ndarray:
+def _time(calls: int, *ticks) -> list[np.ndarray]:
+    """Seconds per call of each of ``ticks``, called in turn ``calls`` times (so each
+    finds the caches as the others left them, as in the loop)."""
     for _ in range(200):  # warm-up
-        fn()
-    out = np.empty(calls)
+        for tick in ticks:
+            tick()
+    out = np.empty((len(ticks), calls))
     for i in range(calls):
-        start = time.perf_counter()
-        fn()
-        out[i] = time.perf_counter() - start
-    return out
+        for k, tick in enumerate(ticks):
+            start = time.perf_counter()
+            tick()
+            out[k, i] = time.perf_counter() - start
+    return list(out)
 
 
 def main(calls: int = 10_000) -> None:
@@ -92,9 +96,13 @@ def main(calls: int = 10_000) -> None:
             obs = observation_vector(leader, follower, environment)
             guidance.policy_tick(0.0, obs, action_vector(command))
 
-        ticks[name] = (_time(calls, policy_tick), weight_bytes, config)
+        def servo_tick(guidance=guidance):
+            guidance.servo_tick(0.0, dq)
+
+        policy, servo_times = _time(calls, policy_tick, servo_tick)
+        ticks[name] = (policy, weight_bytes, config)
         if name == "default":
-            servo = _time(calls, lambda guidance=guidance: guidance.servo_tick(0.0, dq))
+            servo = servo_times
         assert guidance.faults == 0
     # The machine's own jitter: a pure-Python spin of the default policy tick's median
     # length has no memory traffic, so its tail is interruptions alone.
@@ -109,7 +117,7 @@ def main(calls: int = 10_000) -> None:
         (f"policy tick, {c.depth}x{c.hidden} networks ({b / 1e6:.2f} MB)", v)
         for v, b, c in ticks.values()
     ]
-    rows += [("servo tick", servo), (f"spin reference ({spin_us:.0f} us)", _time(calls, spin))]
+    rows += [("servo tick", servo), (f"spin reference ({spin_us:.0f} us)", _time(calls, spin)[0])]
     for name, values in rows:
         p50, p99 = np.percentile(values * 1e6, [50, 99])
         print(f"{name}: p50 {p50:.1f} us, p99 {p99:.1f} us over {calls} calls")
