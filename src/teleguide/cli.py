@@ -159,11 +159,12 @@ def train(
     """Train the critic and actor on a dataset; writes the checkpoint, losses.csv,
     metrics.json and scores.png to ``out`` (resumes from ``out/train_state``)."""
     from teleguide.data.lerobot import DatasetError
+    from teleguide.learn.checkpoint import CheckpointError
     from teleguide.learn.train import train as run
 
     try:
         metrics = run(dataset, out, config, labels=labels)
-    except DatasetError as error:
+    except (DatasetError, CheckpointError) as error:
         raise SystemExit(f"error: {error}") from None
     keys = ("auroc_q", "auroc_aux", "lead_time_median_s", "false_alarm_rate", "heldout_episodes")
     print(json.dumps({k: metrics[k] for k in keys}, indent=2))

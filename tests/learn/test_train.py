@@ -11,6 +11,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from teleguide.learn.checkpoint import CheckpointError
 from teleguide.learn.cql import CQL
 from teleguide.learn.train import train
 
@@ -70,6 +71,32 @@ def test_resume_continues_exactly(collected, tmp_path, tiny, monkeypatch):
     log = (tmp_path / "resumed" / "losses.csv").read_text().splitlines()
     steps = [int(r["step"]) for r in csv.DictReader(log)]
     assert steps == [5, 10, 15, 20]
+
+
+@pytest.mark.parametrize("change", [{"hidden": 16}, {"lambda_anchor": 0.9}])
+def test_resume_refuses_a_state_trained_with_other_settings(collected, tmp_path, tiny, change):
+    """Resuming into an out directory written with other settings is a clear error
+    that names them, and leaves what is there untouched."""
+    out = tmp_path / "run"
+    train(collected, out, replace(tiny, steps=10), progress=False)
+    before = _weights(out)
+    other = replace(tiny, **change)
+    with pytest.raises(CheckpointError, match=f"cannot resume: {next(iter(change))}"):
+        train(collected, out, other, progress=False)
+    after = _weights(out)
+    assert all(torch.equal(before[k], after[k]) for k in before)
+
+
+def test_resume_refuses_other_network_shapes_without_recorded_settings(collected, tmp_path, tiny):
+    """A state saved before settings were recorded is still checked by its shapes."""
+    out = tmp_path / "run"
+    train(collected, out, replace(tiny, steps=10), progress=False)
+    state = out / "train_state" / "state.json"
+    meta = json.loads(state.read_text())
+    del meta["settings"]
+    state.write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match=r"has shape .*other settings"):
+        train(collected, out, replace(tiny, hidden=tiny.hidden * 2), progress=False)
 
 
 def test_cli_train_prints_the_metrics(collected, tmp_path, monkeypatch, capsys):

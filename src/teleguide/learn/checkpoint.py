@@ -56,17 +56,20 @@ def _check_and_load(module: torch.nn.Module, path: Path) -> None:
         tensors = load_file(str(path))
     except Exception as error:  # safetensors raises its own error types
         raise CheckpointError(f"{path}: unreadable safetensors ({error})") from None
-    expected = module.state_dict()
+    _check_shapes(path, module.state_dict(), tensors)
+    module.load_state_dict(tensors)
+
+
+def _check_shapes(path: Path, expected: dict, tensors: dict, hint: str = "") -> None:
     missing, unknown = sorted(set(expected) - set(tensors)), sorted(set(tensors) - set(expected))
     if missing or unknown:
-        raise CheckpointError(f"{path}: missing tensors {missing}, unexpected {unknown}")
+        raise CheckpointError(f"{path}: missing tensors {missing}, unexpected {unknown}{hint}")
     for name, value in expected.items():
         if tuple(tensors[name].shape) != tuple(value.shape):
             raise CheckpointError(
                 f"{path}: {name} has shape {tuple(tensors[name].shape)}, expected "
-                f"{tuple(value.shape)}"
+                f"{tuple(value.shape)}{hint}"
             )
-    module.load_state_dict(tensors)
 
 
 def save(directory: Path, model: Model, info: dict, calibration: Calibration) -> None:
@@ -107,8 +110,20 @@ def load(directory: Path | str) -> tuple[Model, dict, Calibration]:
     return model.eval(), info, calibration
 
 
-def save_training_state(directory: Path, learner: CQL, step: int, generator: torch.Generator):
-    """Everything needed to continue training exactly where it stopped."""
+def resume_settings(config: LearnConfig) -> dict:
+    """The settings a resumed run must share with the run it continues: all but how long
+    it runs, how often it logs and saves, and where."""
+    settings = asdict(config)
+    for name in ("steps", "log_every", "save_every", "device"):
+        settings.pop(name)
+    return settings
+
+
+def save_training_state(
+    directory: Path, learner: CQL, step: int, generator: torch.Generator, settings: dict
+):
+    """Everything needed to continue training exactly where it stopped, and the
+    :func:`resume_settings` it was trained with."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     tensors = {f"model.{k}": v for k, v in learner.model.state_dict().items()}
@@ -126,14 +141,28 @@ def save_training_state(directory: Path, learner: CQL, step: int, generator: tor
     tensors["rng.generator"] = generator.get_state()
     tensors["rng.torch"] = torch.get_rng_state()
     _save_tensors(directory / "state.safetensors", tensors)
-    write_json(directory / "state.json", {"step": step, "updates": learner.updates, **scalars})
+    meta = {"step": step, "updates": learner.updates, "settings": settings, **scalars}
+    write_json(directory / "state.json", meta)
 
 
-def load_training_state(directory: Path, learner: CQL, generator: torch.Generator) -> int:
-    """Restore :func:`save_training_state`; returns the step to continue from."""
+def load_training_state(
+    directory: Path, learner: CQL, generator: torch.Generator, settings: dict
+) -> int:
+    """Restore :func:`save_training_state`; returns the step to continue from. A state
+    saved with other :func:`resume_settings` (other network sizes, losses or data
+    settings) is refused with a :class:`CheckpointError`, not half-loaded."""
     directory = Path(directory)
+    hint = f"; {directory} was trained with other settings: train into another out directory"
     tensors = load_file(str(directory / "state.safetensors"))
     meta = json.loads((directory / "state.json").read_text())
+    saved = meta.get("settings", {})
+    changed = {k: (saved[k], v) for k, v in settings.items() if k in saved and saved[k] != v}
+    if changed:
+        listed = ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
+        raise CheckpointError(f"cannot resume: {listed}{hint}")
+    for prefix, module in (("model.", learner.model), ("target.", learner.target)):
+        part = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+        _check_shapes(directory / "state.safetensors", module.state_dict(), part, hint)
     learner.model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
     learner.target.load_state_dict(
         {k[7:]: v for k, v in tensors.items() if k.startswith("target.")}

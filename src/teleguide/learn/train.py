@@ -204,8 +204,9 @@ def _train(dataset_dir, out_dir, config: LearnConfig, labels, progress: bool) ->
     learner = CQL(model, config)
     generator = torch.Generator(device=device).manual_seed(config.seed)
     state_dir, step = out / "train_state", 0
+    settings = checkpoint.resume_settings(config)
     if (state_dir / "state.json").exists():
-        step = checkpoint.load_training_state(state_dir, learner, generator)
+        step = checkpoint.load_training_state(state_dir, learner, generator, settings)
     data = _tensors(train_t, model, device)
 
     log_path = out / "losses.csv"
@@ -238,7 +239,7 @@ def _train(dataset_dir, out_dir, config: LearnConfig, labels, progress: bool) ->
                 for name, value in zip(columns[1:], row[1:], strict=True):
                     board.add_scalar(name, value, step)
         if step % config.save_every == 0 or step == config.steps:
-            checkpoint.save_training_state(state_dir, learner, step, generator)
+            checkpoint.save_training_state(state_dir, learner, step, generator, settings)
     bar.close()
     if board is not None:
         board.close()
