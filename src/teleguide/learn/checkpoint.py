@@ -160,13 +160,15 @@ def load_training_state(
     if changed:
         listed = ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
         raise CheckpointError(f"cannot resume: {listed}{hint}")
-    for prefix, module in (("model.", learner.model), ("target.", learner.target)):
-        part = {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+    modules = (("model.", learner.model), ("target.", learner.target))
+    parts = [
+        {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+        for prefix, _ in modules
+    ]
+    for (_, module), part in zip(modules, parts, strict=True):
         _check_shapes(directory / "state.safetensors", module.state_dict(), part, hint)
-    learner.model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-    learner.target.load_state_dict(
-        {k[7:]: v for k, v in tensors.items() if k.startswith("target.")}
-    )
+    for (_, module), part in zip(modules, parts, strict=True):
+        module.load_state_dict(part)
     for name, opt in (("critic_opt", learner.critic_opt), ("actor_opt", learner.actor_opt)):
         state: dict[int, dict] = {}
         for key, value in tensors.items():

@@ -252,7 +252,7 @@ class ArmOperator:
 
         Under resistance above ``yield_threshold`` the hand stops pressing on along its
         path, and above twice that it backs off along it, as people do when they feel
-        something block them.
+        something block them. Resistance is what pushes back along ``travel``.
         """
         dt = t - self._t_last
         self._t_last = t
