@@ -281,7 +281,7 @@ class ArmOperator:
             self._tau = max(self._tau + dt * pace, 0.0)
             s = min_jerk(self._tau / self._seg_T)
             u = s * (len(self._path) - 1)
-            k = min(int(u), len(self._path) - 2) if len(self._path) > 1 else 0
+            k = min(int(u), len(self._path) - 2)  # a plan has a start and at least one knot
             step = self._path[k + 1] - self._path[k]
             knot = self._path[k] + (u - k) * step
             self.q_int = knot + s * self._goal_shift
