@@ -59,6 +59,23 @@ def test_objects_rest_still_on_the_table(name):
 
 
 @pytest.mark.parametrize("name", TASK_NAMES)
+def test_features_are_named_and_show_where_the_goal_is(name):
+    """Every feature has a name; a randomised goal mark is in them, where it was put."""
+    task, model, data = _world(name, seed=5)
+    mujoco.mj_forward(model, data)
+    values, names = task.features(model, data), task.feature_names()
+    assert len(values) == len(names) == len(set(names))
+    for site in task.goal_sites:
+        at = [names.index(f"{site}.{axis}") for axis in "xyz"]
+        np.testing.assert_allclose(values[at], data.site(site).xpos)
+    if name == "cup_handover":
+        moved = _world(name, seed=6)
+        mujoco.mj_forward(moved[1], moved[2])
+        changed = moved[0].features(moved[1], moved[2]) != values
+        assert changed[[names.index("target.x"), names.index("target.y")]].all()
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
 def test_an_expert_with_force_feedback_completes_the_task(name):
     episode = run_episode(name, "factr", "expert", seed=7)
     assert episode.outcome.success, episode.outcome

@@ -40,6 +40,9 @@ class Task(ABC):
     time_limit: float = 30.0  # s, as the paper's data episodes
     # Bodies that must stay on the table (dropped or knocked off is a failure).
     tracked_bodies: tuple[str, ...] = ()
+    # Sites that mark a randomised goal (where to set something down): the camera sees
+    # them, so the learner must too, or it cannot tell a placement on target from one off.
+    goal_sites: tuple[str, ...] = ()
 
     def __init__(self, scene: SceneConfig = SceneConfig()) -> None:
         self.scene = scene
@@ -65,12 +68,14 @@ class Task(ABC):
         """Success, and task-specific irreversible failures, at this instant."""
 
     def features(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
-        """Object features for the observation: position and orientation of each body."""
+        """Object features for the observation: position and orientation of each body,
+        then the position of each goal site."""
         parts = []
         for name in self.tracked_bodies:
             body = model.body(name)
             parts.append(data.xpos[body.id])
             parts.append(data.xquat[body.id])
+        parts += [data.site(name).xpos for name in self.goal_sites]
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def feature_names(self) -> list[str]:
@@ -79,6 +84,8 @@ class Task(ABC):
         for body in self.tracked_bodies:
             names += [f"{body}.{a}" for a in ("x", "y", "z")]
             names += [f"{body}.q{a}" for a in ("w", "x", "y", "z")]
+        for site in self.goal_sites:
+            names += [f"{site}.{a}" for a in ("x", "y", "z")]
         return names
 
 

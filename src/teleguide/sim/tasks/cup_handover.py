@@ -39,6 +39,7 @@ class CupHandover(Task):
     name = "cup_handover"
     description = "left picks a cup, hands it to right, right places it on the target"
     tracked_bodies = ("cup",)
+    goal_sites = ("target",)
 
     def add_objects(self, spec: mujoco.MjSpec, scene: SceneConfig) -> None:
         """A cup (a solid 250 g cylinder) and a target mark on the table."""
