@@ -56,3 +56,10 @@ def test_collecting_assisted_episodes_keeps_the_assist_features(tiny_model, tmp_
     frames = dataset.episode(0)
     assert frames["assist.a_assist"].shape[1] == 16
     assert frames["assist.g"].ndim == 1 and len(frames["assist.g"]) == dataset.num_frames
+
+
+def test_a_model_of_another_task_is_refused_by_name(tiny_model):
+    """The peg model reads peg's observation; on the cup it would read the wrong
+    numbers, so it is refused before the episode starts, not mid-run by a shape error."""
+    with pytest.raises(ValueError, match=r"cup_handover gives .* another task"):
+        run_episode("cup_handover", "ours", "novice", 3, model=tiny_model)

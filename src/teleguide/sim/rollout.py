@@ -15,7 +15,14 @@ import mujoco
 import numpy as np
 
 from teleguide.assist.guidance import Guidance, GuidanceConfig
-from teleguide.data.schema import ASSIST_FEATURES, action_slices, action_vector, observation_vector
+from teleguide.data.schema import (
+    ASSIST_FEATURES,
+    action_names,
+    action_slices,
+    action_vector,
+    observation_vector,
+    state_names,
+)
 from teleguide.learn.export import NumpyModel
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
@@ -131,7 +138,8 @@ def run_episode(
     platform.contact.update(platform.data)
     params = sample_operator(skill, int(rngs["operator"].integers(2**31)))
 
-    session = _session(platform, method, vr, rngs["device"], model, guidance)
+    loaded = _load_model(model, task) if method in ASSIST_METHODS else None
+    session = _session(platform, method, vr, rngs["device"], loaded, guidance)
     guided = session.method if isinstance(session.method, Guided) else None
     assist_log: dict[str, list] = {k: [] for k in ASSIST_FEATURES}
     kin = ArmKinematics(scene.follower)
@@ -211,13 +219,23 @@ def run_episode(
 _MODELS: dict[str, NumpyModel] = {}
 
 
-def _load_model(path: Path | str | None) -> NumpyModel | None:
+def _load_model(path: Path | str | None, task: Task) -> NumpyModel | None:
+    """The checkpoint at ``path``, once per process, refused unless it reads this task's
+    observation and writes the platform's action."""
     if path is None:
         return None
     key = str(Path(path).resolve())
     if key not in _MODELS:
         _MODELS[key] = NumpyModel.load(path)
-    return _MODELS[key]
+    model = _MODELS[key]
+    wanted = (len(state_names()) + len(task.feature_names()), len(action_names()))
+    if (model.obs_dim, model.act_dim) != wanted:
+        raise ValueError(
+            f"model {path} reads {model.obs_dim} observation and {model.act_dim} action "
+            f"values, but {task.name} gives {wanted[0]} and {wanted[1]}: it was trained on "
+            "another task or an older observation layout; train it again on this task's data"
+        )
+    return model
 
 
 def _session(
@@ -225,7 +243,7 @@ def _session(
     method: str,
     vr: VRConfig,
     rng,
-    model=None,
+    model: NumpyModel | None = None,
     guidance: GuidanceConfig = GuidanceConfig(),
 ) -> Session:
     if method in ASSIST_METHODS:
@@ -238,7 +256,7 @@ def _session(
             fixed_g=fixed_g if fixed_g is not None else guidance.fixed_g,
         )
         gains = {s: platform.couplings[s].gain for s in SIDES}
-        engine = Guidance(_load_model(model), config, action_slices(), gains)
+        engine = Guidance(model, config, action_slices(), gains)
         kind = Blend if method == "blend" else Guided
         session.method = kind(session.method, engine, platform.dt, name=method)
         return session
