@@ -4,7 +4,8 @@ Trial ``i`` of a task has the same operator (skill ``skills[i % len(skills)]``, 
 with seed ``seed + i``) and the same initial state under every method, so methods are
 compared on equal footing. Evaluation seeds start far from collection seeds (collection
 uses small seeds by default), so evaluation operators are held out. Each finished trial
-is appended to ``trials.jsonl``; running again resumes, skipping finished trials.
+is appended to ``trials.jsonl``; running again resumes, skipping finished trials that
+match this run in seed, skill, model and simulation code (others run again).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleguide.data.schema import action_slices
+from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import ASSIST_METHODS, METHODS, run_episode
 from teleguide.sim.tasks import TASKS
 
@@ -78,10 +80,19 @@ class TrialRecord:
     frac_g_above_0_5: float
     mean_abs_a_minus_a_tele: float  # actor's departure from the operator, rad/s
     operator_effort: float  # integral of |tau_hand|^2, Nm^2 s (NaN without a leader)
+    model: str = ""  # fingerprint of the checkpoint ("" for none)
+    code: str = ""  # fingerprint of the simulation code that ran it
+
+    @property
+    def key(self) -> str:
+        """What a resumed run matches a finished trial by."""
+        return _job_key(
+            self.task, self.method, self.trial, self.skill, self.seed, self.model, self.code
+        )
 
 
-def _job_key(task: str, method: str, trial: int) -> str:
-    return f"{task}/{method}/{trial}"
+def _job_key(*parts) -> str:
+    return "/".join(map(str, parts))
 
 
 def run_trial(job: tuple[str, str, int, str, int, str | None]) -> TrialRecord:
@@ -127,14 +138,19 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
                 record = TrialRecord(**json.loads(line))
             except (json.JSONDecodeError, TypeError):
                 continue  # a line cut short by a killed run: that trial runs again
-            done[_job_key(record.task, record.method, record.trial)] = record
-    jobs = []
+            done[record.key] = record
+    code = code_fingerprint()
+    wanted, made_by, jobs = [], {}, []
     for task in config.tasks:
         for method in config.methods:
             model = config.model_for(task, method)
+            made_by[task, method] = {"model": model_fingerprint(model), "code": code}
             for i in range(config.trials):
-                if _job_key(task, method, i) not in done:
-                    skill = config.skills[i % len(config.skills)]
+                skill = config.skills[i % len(config.skills)]
+                model_id = made_by[task, method]["model"]
+                key = _job_key(task, method, i, skill, config.seed + i, model_id, code)
+                wanted.append(key)
+                if key not in done:
                     jobs.append(
                         (
                             task,
@@ -156,21 +172,17 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
     try:
         with open(log, "a") as f:
             for record in results:
+                record = replace(record, **made_by[record.task, record.method])
                 f.write(json.dumps(asdict(record)) + "\n")
                 f.flush()
-                done[_job_key(record.task, record.method, record.trial)] = record
+                done[record.key] = record
                 bar.update()
     finally:
         bar.close()
         if pool is not None:
             pool.terminate()
             pool.join()
-    return [
-        done[_job_key(t, m, i)]
-        for t in config.tasks
-        for m in config.methods
-        for i in range(config.trials)
-    ]
+    return [done[key] for key in wanted]
 
 
 def paper_protocol(config: EvalConfig) -> EvalConfig:

@@ -4,7 +4,8 @@ into a LeRobot v3 dataset.
 Episode ``i`` of a collection with seed ``S`` uses seed ``S + i``, so the result does
 not depend on how many workers ran it. Episodes are written in that order as they
 finish; running the same collection again on the same folder resumes it, skipping the
-episodes already there.
+episodes already there. Each episode records the fingerprint of the code and model that
+made it, and a folder whose episodes came from other ones is refused rather than resumed.
 """
 
 from __future__ import annotations
@@ -18,8 +19,10 @@ import numpy as np
 from tqdm import tqdm
 
 from teleguide.data.labels import outcome_counts
+from teleguide.data.lerobot import DatasetError
 from teleguide.data.schema import episode_frames, episode_record, features
 from teleguide.data.writer import DatasetWriter
+from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import ASSIST_METHODS, METHODS, Episode, run_episode
 from teleguide.sim.tasks import TASKS, get_task
 from teleguide.teleop.session import SessionConfig
@@ -70,6 +73,17 @@ def summarize(summaries: list[dict]) -> dict:
     }
 
 
+def _check_made_by(out: Path, episodes: list[dict], made_by: dict[str, str]) -> None:
+    """Refuse to add to episodes made by other simulation code or another model."""
+    for key, now in made_by.items():
+        before = {str(e.get(key, "unrecorded")) for e in episodes}
+        if before - {now}:
+            raise DatasetError(
+                f"{out}: its episodes were made with {key} {sorted(before)}, this run has "
+                f"{now!r}; collect into a new folder (nothing here was changed)"
+            )
+
+
 def collect(config: CollectConfig, progress: bool = True) -> dict:
     """Run the episodes into the dataset at ``config.out``, each written as soon as it
     and those before it have finished, then ``summary.json`` of the whole dataset."""
@@ -78,6 +92,8 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     fps = round(1.0 / SessionConfig().policy_dt)
     assisted = config.method in ASSIST_METHODS
     writer = DatasetWriter(out, fps, features(task.feature_names(), assisted=assisted))
+    made_by = {"code": code_fingerprint(), "model": model_fingerprint(config.model)}
+    _check_made_by(out, writer.episodes, made_by)
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
     jobs = [
         (*key, config.model)
@@ -98,7 +114,7 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
         results = pool.imap(_run, jobs)  # in order: the dataset's episodes follow the seeds
     try:
         for frames, record in results:
-            writer.add_episode(frames, task.description, record)
+            writer.add_episode(frames, task.description, {**record, **made_by})
             bar.update()
             bar.set_postfix(success=sum(e["outcome"] == "success" for e in writer.episodes))
     finally:
