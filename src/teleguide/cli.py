@@ -24,15 +24,21 @@ def demo(
     """The whole pipeline on the simulated default for two tasks: collect (mixed
     operators, factr), train, evaluate every method on held-out operators, print the
     table. ``make demo`` runs it."""
+    from teleguide.data.lerobot import DatasetError
     from teleguide.demo import press_table
     from teleguide.eval.pipeline import PipelineConfig, run_pipeline
+    from teleguide.learn.checkpoint import CheckpointError
 
     press_table(("gello", "factr"))
     base = PipelineConfig()
     learn = LearnConfig(**{**base.learn.__dict__, "steps": steps})
-    run_pipeline(
-        PipelineConfig(episodes=episodes, trials=trials, learn=learn, out=out, workers=workers)
-    )
+    try:
+        run_pipeline(
+            PipelineConfig(episodes=episodes, trials=trials, learn=learn, out=out, workers=workers)
+        )
+    except (DatasetError, CheckpointError) as error:
+        hint = f"an earlier demo's {out} is in the way: move it aside"
+        raise SystemExit(f"error: {error}\n({hint})") from None
 
 
 def evaluate(
@@ -116,10 +122,9 @@ def collect(
     from teleguide.sim.collect import collect as run
 
     try:
-        config = CollectConfig(task, method, episodes, operators, seed, out, workers, model)
-    except (KeyError, ValueError) as error:
-        raise SystemExit(str(error)) from None
-    summary = run(config)
+        summary = run(CollectConfig(task, method, episodes, operators, seed, out, workers, model))
+    except (KeyError, ValueError) as error:  # a bad setting, or a folder it cannot resume
+        raise SystemExit(f"error: {error}") from None
     print(
         json.dumps(
             {k: summary[k] for k in ("episodes", "successes", "failures", "causes", "by_skill")},
