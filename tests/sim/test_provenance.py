@@ -23,7 +23,12 @@ def test_the_code_fingerprint_follows_the_episode_packages(tmp_path):
     assert provenance.code_fingerprint(tmp_path) == before
     source.write_text("speed = 0.12\n")
     provenance.code_fingerprint.cache_clear()
-    assert provenance.code_fingerprint(tmp_path) != before
+    changed = provenance.code_fingerprint(tmp_path)
+    assert changed != before
+    (tmp_path / "data").mkdir()
+    (tmp_path / "data" / "schema.py").write_text("STATE = 'observation.state'\n")
+    provenance.code_fingerprint.cache_clear()
+    assert provenance.code_fingerprint(tmp_path) != changed
     assert len(provenance.code_fingerprint()) == 12
 
 
@@ -42,7 +47,7 @@ def test_a_collection_made_by_other_code_is_refused_not_resumed(tmp_path, monkey
     episode = load_dataset(tmp_path).episodes[0]
     assert episode["code"] == provenance.code_fingerprint() and episode["model"] == ""
     monkeypatch.setattr(collect_module, "code_fingerprint", lambda: "0123456789ab")
-    with pytest.raises(DatasetError, match="made with code .* collect into a new folder"):
+    with pytest.raises(DatasetError, match=r"made with code .* collect into a new folder"):
         collect(CollectConfig("peg_insert", episodes=2, seed=60, out=tmp_path), progress=False)
     assert len(load_dataset(tmp_path).episodes) == 1
 

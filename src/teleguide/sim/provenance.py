@@ -16,19 +16,21 @@ import mujoco
 
 import teleguide
 
-# The packages whose code decides what happens in an episode.
-EPISODE_PACKAGES = ("sim", "robot", "teleop", "assist")
+# The packages (and the one module of another) whose code decides what happens in an
+# episode; the schema builds the observation the assistance reads.
+EPISODE_SOURCES = ("sim", "robot", "teleop", "assist", "data/schema.py")
 MODEL_FILES = ("model.safetensors", "calibration.json")
 
 
 @functools.cache
 def code_fingerprint(root: Path | None = None) -> str:
-    """12 hex digits of a hash over MuJoCo's version and the source of the episode
-    packages under ``root`` (the installed ``teleguide`` by default)."""
+    """12 hex digits of a hash over MuJoCo's version and the episode sources under
+    ``root`` (the installed ``teleguide`` by default); a missing source counts as empty."""
     root = Path(teleguide.__file__).parent if root is None else Path(root)
     digest = hashlib.sha256(f"mujoco {mujoco.__version__}".encode())
-    for package in EPISODE_PACKAGES:
-        for path in sorted((root / package).rglob("*.py")):
+    for source in EPISODE_SOURCES:
+        paths = [root / source] if source.endswith(".py") else sorted((root / source).rglob("*.py"))
+        for path in filter(Path.is_file, paths):
             digest.update(path.relative_to(root).as_posix().encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()[:12]
