@@ -46,6 +46,11 @@ class JointCoupling:
         """Diagonal of ``S`` (signs times scales)."""
         return self._gain.copy()
 
+    @property
+    def follower_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """The follower angles the map clamps to: the limits less the margin."""
+        return self._lo.copy(), self._hi.copy()
+
     def to_follower(self, q_leader: np.ndarray) -> np.ndarray:
         """Follower joint target for leader angles, clamped inside the follower's limits."""
         q = self._gain * q_leader + self._q0
@@ -88,10 +93,10 @@ class StackedCoupling:
     def __init__(self, couplings: list[JointCoupling]) -> None:
         if not couplings or len({len(c.signs) for c in couplings}) != 1:
             raise ValueError("stack at least one coupling, all with one joint count")
-        self.gain = np.stack([c._gain for c in couplings])
-        self._q0 = np.stack([c._q0 for c in couplings])
-        self._lo = np.stack([c._lo for c in couplings])
-        self._hi = np.stack([c._hi for c in couplings])
+        self.gain = np.stack([c.gain for c in couplings])
+        self._q0 = np.stack([np.asarray(c.offsets, dtype=float) for c in couplings])
+        self._lo = np.stack([c.follower_range[0] for c in couplings])
+        self._hi = np.stack([c.follower_range[1] for c in couplings])
 
     def to_follower(self, q_leader: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Row-wise :meth:`JointCoupling.to_follower` into ``out``."""
