@@ -16,6 +16,7 @@ import pytest
 
 from teleguide.data.lerobot import DatasetError
 from teleguide.data.reader import load_dataset
+from teleguide.data.writer import DatasetWriter
 from teleguide.sim.collect import CollectConfig, collect
 
 COLLECT = (
@@ -138,3 +139,29 @@ def test_episode_without_outcome_needs_a_labels_file(dataset_copy, tmp_path):
     dataset = load_dataset(dataset_copy, labels=labels)
     assert dataset.labels[0].failure_frame == 12 and not dataset.labels[0].success
     assert dataset.labels[1].success and dataset.labels[2].success
+
+
+@pytest.mark.parametrize(
+    "fault, message",
+    [
+        ("nan", r"'action' has NaN or infinite values"),
+        ("width", r"'action' has width 15, expected \[16\]"),
+        ("missing", r"missing \['action'\]"),
+    ],
+)
+def test_the_writer_refuses_bad_frames_and_writes_nothing(collected, tmp_path, fault, message):
+    """What the reader would refuse is never written: same checks, same words."""
+    source = load_dataset(collected)
+    index_keys = ("frame_index", "episode_index", "index", "task_index")
+    frames = {k: v for k, v in source.episode(0).items() if k not in index_keys}
+    if fault == "nan":
+        frames["action"] = frames["action"].copy()
+        frames["action"][3, 2] = np.nan
+    elif fault == "width":
+        frames["action"] = frames["action"][:, :15]
+    else:
+        del frames["action"]
+    writer = DatasetWriter(tmp_path / "copy", source.fps, source.features)
+    with pytest.raises(DatasetError, match=message):
+        writer.add_episode(frames, "task", {})
+    assert writer.episodes == []

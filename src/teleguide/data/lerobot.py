@@ -31,6 +31,19 @@ class DatasetError(ValueError):
     """A dataset that cannot be read or written as asked, with the file at fault."""
 
 
+def check_feature(values: np.ndarray, name: str, feature: dict, where: str) -> None:
+    """Raise unless ``values`` (T, ...) have the feature's width per frame and, if they
+    are floats, no NaN or infinity; ``where`` names the file or call at fault."""
+    values = np.asarray(values)
+    width, got = int(np.prod(feature["shape"])), int(np.prod(values.shape[1:]))
+    if got != width:
+        raise DatasetError(
+            f"{where}: feature {name!r} has width {got}, expected {list(feature['shape'])}"
+        )
+    if values.dtype.kind == "f" and not np.isfinite(values).all():
+        raise DatasetError(f"{where}: feature {name!r} has NaN or infinite values")
+
+
 def chunk_file(index: int) -> tuple[int, int]:
     """Chunk and file indices of the ``index``-th file of a folder."""
     return divmod(index, CHUNKS_SIZE)

@@ -88,7 +88,7 @@ class Dataset:
                 f"{where}: {len(out['episode_index'])} frames, metadata says {row['length']}"
             )
         for name, feature in self.features.items():
-            _check_feature(out[name], name, feature, where)
+            fmt.check_feature(out[name], name, feature, where)
         return out
 
     def row(self, index: int) -> dict:
@@ -101,17 +101,6 @@ class Dataset:
         """Read every episode once: raises on the first problem found."""
         for row in self.episodes:
             self.episode(row["episode_index"])
-
-
-def _check_feature(values: np.ndarray, name: str, feature: dict, where: str) -> None:
-    width = int(np.prod(feature["shape"]))
-    got = values.shape[1] if values.ndim == 2 else 1
-    if got != width:
-        raise DatasetError(
-            f"{where}: feature {name!r} has width {got}, expected {list(feature['shape'])}"
-        )
-    if values.dtype.kind == "f" and not np.isfinite(values).all():
-        raise DatasetError(f"{where}: feature {name!r} has NaN or infinite values")
 
 
 def load_dataset(root: Path | str, labels: Path | str | None = None) -> Dataset:

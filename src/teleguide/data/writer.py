@@ -10,7 +10,6 @@ left behind and appends after the last finished episode.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -139,14 +138,7 @@ class DatasetWriter:
         if len(set(lengths.values())) != 1 or not next(iter(lengths.values())):
             raise DatasetError(f"episode frames have unequal or zero lengths: {lengths}")
         for key in expected:
-            value = np.asarray(frames[key])
-            width = math.prod(self.features[key]["shape"])
-            if value.reshape(len(value), -1).shape[1] != width:
-                raise DatasetError(
-                    f"episode frames: {key!r} has shape {value.shape}, expected (T, {width})"
-                )
-            if value.dtype.kind == "f" and not np.isfinite(value).all():
-                raise DatasetError(f"episode frames: {key!r} has non-finite values")
+            fmt.check_feature(frames[key], key, self.features[key], "episode frames")
         return next(iter(lengths.values()))
 
     def _write_info(self) -> None:
