@@ -18,12 +18,12 @@ import mujoco
 import numpy as np
 import tyro
 
+from teleguide.data.schema import action_slices
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
-
-SOCKET_DEPTH = 0.05  # hole top above the socket's origin (peg_insert.SOCKET_H)
+from teleguide.sim.tasks.peg_insert import SOCKET_H
 
 
 @dataclass(frozen=True)
@@ -49,7 +49,7 @@ def goal_error(task: str, env: np.ndarray, names: list[str]) -> np.ndarray | Non
         return env[[at[k] for k in keys]]
 
     if task == "peg_insert":
-        hole = vec("socket") + _rotate(vec("socket", "q"), np.array([0, 0, SOCKET_DEPTH]))
+        hole = vec("socket") + _rotate(vec("socket", "q"), np.array([0, 0, SOCKET_H]))
         err, lifted = hole - vec("peg"), vec("peg")[2] > 0.1
     elif task == "cup_handover":
         err, lifted = vec("target") - vec("cup"), vec("cup")[1] < -0.1
@@ -72,8 +72,8 @@ def trial(job: tuple[Args, int]) -> tuple[str, list[tuple[float, float]]]:
     names = get_task(args.task).feature_names()
     skill = "intermediate" if i % 2 == 0 else "novice"
     f = run_episode(args.task, "ours", skill, args.seed + i, model=args.model).frames
-    command = {s: f[f"action.{s}_joint.vel"] for s in ("left", "right")}
-    suggested = {"left": f["assist.a_assist"][:, 0:7], "right": f["assist.a_assist"][:, 8:15]}
+    command = {s: f[f"action.{s}_joint.vel"] for s in action_slices()}
+    suggested = {s: f["assist.a_assist"][:, joints] for s, joints in action_slices().items()}
     # The peg moves relative to a socket the other hand holds; the cup's target is fixed.
     arms = {"peg_insert": (("right", 1), ("left", -1)), "cup_handover": (("right", 1),)}
     rows = []

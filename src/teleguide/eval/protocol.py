@@ -140,14 +140,14 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
                 continue  # a line cut short by a killed run: that trial runs again
             done[record.key] = record
     code = code_fingerprint()
-    wanted, made_by, jobs = [], {}, []
+    wanted, model_ids, jobs = [], {}, []
     for task in config.tasks:
         for method in config.methods:
             model = config.model_for(task, method)
-            made_by[task, method] = {"model": model_fingerprint(model), "code": code}
+            model_ids[task, method] = model_fingerprint(model)
             for i in range(config.trials):
                 skill = config.skills[i % len(config.skills)]
-                model_id = made_by[task, method]["model"]
+                model_id = model_ids[task, method]
                 key = _job_key(task, method, i, skill, config.seed + i, model_id, code)
                 wanted.append(key)
                 if key not in done:
@@ -172,7 +172,7 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
     try:
         with open(log, "a") as f:
             for record in results:
-                record = replace(record, **made_by[record.task, record.method])
+                record = replace(record, model=model_ids[record.task, record.method], code=code)
                 f.write(json.dumps(asdict(record)) + "\n")
                 f.flush()
                 done[record.key] = record
