@@ -25,6 +25,7 @@ from teleguide.data.writer import DatasetWriter
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import ASSIST_METHODS, METHODS, Episode, run_episode
 from teleguide.sim.tasks import TASKS, get_task
+from teleguide.teleop.methods import PerturbationConfig
 from teleguide.teleop.session import SessionConfig
 
 SKILL_CHOICES = ("expert", "intermediate", "novice", "mixed")
@@ -42,6 +43,8 @@ class CollectConfig:
     out: Path = Path("runs/collect")
     workers: int = 1
     model: Path | None = None  # checkpoint for the assisted methods (ours, ablations)
+    # Nm, exploration torque on the leaders (PerturbationConfig); 0 collects without.
+    perturb_std: float = 0.0
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -52,11 +55,17 @@ class CollectConfig:
             raise KeyError(f"unknown operators {self.operators!r}; expected {SKILL_CHOICES}")
         if self.episodes < 1 or self.workers < 1:
             raise ValueError("episodes and workers must be >= 1")
+        PerturbationConfig(std=self.perturb_std)  # validates it
 
 
-def _run(args: tuple[str, str, str, int, Path | None]) -> tuple[dict[str, np.ndarray], dict]:
-    task, method, operators, seed, model = args
-    episode: Episode = run_episode(task, method, operators, seed, model=model)
+def _run(
+    args: tuple[str, str, str, int, Path | None, float],
+) -> tuple[dict[str, np.ndarray], dict]:
+    task, method, operators, seed, model, std = args
+    perturbation = PerturbationConfig(std=std)
+    episode: Episode = run_episode(
+        task, method, operators, seed, model=model, perturbation=perturbation
+    )
     return episode_frames(episode), episode_record(episode, operators)
 
 
@@ -77,7 +86,7 @@ def _check_made_by(out: Path, episodes: list[dict], made_by: dict[str, str]) -> 
     """Refuse to add to episodes made by other simulation code or another model."""
     for key, now in made_by.items():
         before = {str(e.get(key, "unrecorded")) for e in episodes}
-        if before - {now}:
+        if before - {str(now)}:
             raise DatasetError(
                 f"{out}: its episodes were made with {key} {sorted(before)}, this run has "
                 f"{now!r}; collect into a new folder (nothing here was changed)"
@@ -92,11 +101,15 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     fps = round(1.0 / SessionConfig().policy_dt)
     assisted = config.method in ASSIST_METHODS
     writer = DatasetWriter(out, fps, features(task.feature_names(), assisted=assisted))
-    made_by = {"code": code_fingerprint(), "model": model_fingerprint(config.model)}
+    made_by = {
+        "code": code_fingerprint(),
+        "model": model_fingerprint(config.model),
+        "perturbation_std": config.perturb_std,
+    }
     _check_made_by(out, writer.episodes, made_by)
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
     jobs = [
-        (*key, config.model)
+        (*key, config.model, config.perturb_std)
         for i in range(config.episodes)
         if (key := (config.task, config.method, config.operators, config.seed + i)) not in done
     ]

@@ -33,7 +33,13 @@ from teleguide.sim.scene import SIDES, SceneConfig, build_follower_scene
 from teleguide.sim.tasks import get_task
 from teleguide.sim.tasks.base import DOWN_Y, Task
 from teleguide.teleop.intent import IntentTeleoperator, VRConfig
-from teleguide.teleop.methods import Blend, Guided, TeleopMethod
+from teleguide.teleop.methods import (
+    Blend,
+    Guided,
+    PerturbationConfig,
+    Perturbed,
+    TeleopMethod,
+)
 from teleguide.teleop.session import Session, SessionConfig
 
 LEADER_METHODS = ("gello", "factr")
@@ -69,6 +75,7 @@ class Episode:
     # Integral of |tau_hand|^2 over the episode (Nm^2 s), a workload proxy; NaN for the
     # methods without a leader (nothing is held).
     operator_effort: float = float("nan")
+    perturbation_std: float = 0.0  # Nm, exploration torque on the leaders (0: none)
 
     def summary(self) -> dict:
         """JSON-ready identity and outcome."""
@@ -92,6 +99,7 @@ class Episode:
             ),
             "detail": self.outcome.detail,
             "operator": asdict(self.operator),
+            "perturbation_std": self.perturbation_std,
         }
 
 
@@ -109,7 +117,8 @@ def _platform(task: Task, scene: SceneConfig) -> SimPlatform:
 
 def episode_rngs(seed: int) -> dict[str, np.random.Generator]:
     """Independent streams for each random part of an episode, from one seed."""
-    names = ("init", "operator", "left", "right", "device")
+    # Appending a name keeps the earlier streams: a child depends only on its index.
+    names = ("init", "operator", "left", "right", "device", "perturb")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: np.random.default_rng(c) for n, c in zip(names, children, strict=True)}
 
@@ -124,11 +133,16 @@ def run_episode(
     vr: VRConfig = VRConfig(),
     model: Path | str | None = None,
     guidance: GuidanceConfig = GuidanceConfig(),
+    perturbation: PerturbationConfig = PerturbationConfig(),
 ) -> Episode:
     """Run one episode to success, failure or time-out; assisted methods read the
-    checkpoint directory ``model`` (no model: they render no guidance)."""
+    checkpoint directory ``model`` (no model: they render no guidance). A
+    ``perturbation`` with ``std > 0`` adds exploration torque on the leaders (for data
+    collection; the methods under evaluation run without it)."""
     if method not in METHODS:
         raise KeyError(f"unknown method {method!r}; expected one of {METHODS}")
+    if perturbation.std > 0 and method in INTENT_METHODS:
+        raise ValueError(f"{method!r} has no leader arm to perturb")
     task = get_task(task_name, scene)
     platform = _platform(task, scene)
     rngs = episode_rngs(seed)
@@ -141,6 +155,9 @@ def run_episode(
     loaded = _load_model(model, task) if method in ASSIST_METHODS else None
     session = _session(platform, method, vr, rngs["device"], loaded, guidance)
     guided = session.method if isinstance(session.method, Guided) else None
+    if perturbation.std > 0:
+        config = replace(perturbation, servo_dt=platform.dt)
+        session.method = Perturbed(session.method, config, rngs["perturb"])
     assist_log: dict[str, list] = {k: [] for k in ASSIST_FEATURES}
     kin = ArmKinematics(scene.follower)
     progress: dict[str, int] = {}
@@ -213,7 +230,17 @@ def run_episode(
         n = len(frames["timestamp"])
         frames.update({k: np.array(v[:n]) for k, v in assist_log.items()})
     hand_effort = float("nan") if is_intent else effort["sum"] * platform.dt
-    return Episode(task.name, method, params.skill, seed, params, outcome, frames, hand_effort)
+    return Episode(
+        task.name,
+        method,
+        params.skill,
+        seed,
+        params,
+        outcome,
+        frames,
+        hand_effort,
+        perturbation.std,
+    )
 
 
 _MODELS: dict[str, NumpyModel] = {}

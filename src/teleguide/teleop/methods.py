@@ -184,6 +184,54 @@ class Blend(Guided):
             v += g * out.a_assist[self.guidance.slices[side]]
 
 
+@dataclass(frozen=True)
+class PerturbationConfig:
+    """Exploration torque on the leaders while collecting data, in the spirit of DART's
+    noise injection (Laskey et al., 2017): a smooth random torque on every leader joint
+    that the operator feels and corrects. A human's command is close to a function of
+    the state, so without it a dataset says little about what another action would have
+    done there; with it, similar states are seen under different actions, and their
+    outcomes follow from the physics."""
+
+    std: float = 0.0  # Nm per joint, stationary standard deviation (0: none)
+    # First-order low-pass of white noise, Hz: slow enough to move the tool (the
+    # hand's stiffness absorbs a faster one), fast enough to vary within an approach.
+    cutoff_hz: float = 1.0
+    limit: float = 3.0  # the torque is clipped at this many standard deviations
+    servo_dt: float = 0.002  # s, period the noise filter runs at
+
+    def __post_init__(self) -> None:
+        if self.std < 0 or self.cutoff_hz <= 0 or self.limit <= 0 or self.servo_dt <= 0:
+            raise ValueError("need std >= 0 and cutoff_hz, limit, servo_dt > 0")
+
+
+class Perturbed(TeleopMethod):
+    """A base method plus :class:`PerturbationConfig`'s exploration torque. It starts at
+    zero, so the leader does not jump; the base method's command adjustment is kept."""
+
+    def __init__(self, base: TeleopMethod, config: PerturbationConfig, rng) -> None:
+        self.base, self.config, self.rng = base, config, rng
+        self.name = base.name
+        self._a = 1.0 - np.exp(-2 * np.pi * config.cutoff_hz * config.servo_dt)
+        # Innovation scale that makes the filtered noise's stationary std equal ``std``.
+        self._gain = config.std * np.sqrt(1.0 - (1.0 - self._a) ** 2)
+        self.torque = np.zeros((len(SIDES), 7))
+
+    def leader_torque(self, leader, follower, out) -> None:
+        """The base method's torque plus the current exploration torque."""
+        self.base.leader_torque(leader, follower, out)
+        self.torque *= 1.0 - self._a
+        self.torque += self._gain * self.rng.standard_normal(self.torque.shape)
+        bound = self.config.limit * self.config.std
+        np.clip(self.torque, -bound, bound, out=self.torque)
+        for i, (_, _, _, _, effort) in enumerate(_KEYS):
+            out[effort] += self.torque[i]
+
+    def adjust_command(self, command) -> None:
+        """The base method's adjustment."""
+        self.base.adjust_command(command)
+
+
 METHODS = ("passive", "gello", "factr")
 
 

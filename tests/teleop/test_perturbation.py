@@ -1,0 +1,86 @@
+"""Exploration torque for data collection: its statistics, its bounds, and its place in an
+episode and a collection."""
+
+import numpy as np
+import pytest
+
+from teleguide.data.lerobot import DatasetError
+from teleguide.sim.collect import CollectConfig, collect
+from teleguide.sim.rollout import run_episode
+from teleguide.teleop.interfaces import SIDES
+from teleguide.teleop.methods import PerturbationConfig, Perturbed, TeleopMethod
+
+
+class _Constant(TeleopMethod):
+    """A base method with a known torque and a visible command adjustment."""
+
+    name = "constant"
+
+    def leader_torque(self, leader, follower, out) -> None:
+        for side in SIDES:
+            out[f"{side}_joint.effort"][:] = 0.25
+
+    def adjust_command(self, command) -> None:
+        command["adjusted"] = True
+
+
+def _run(config: PerturbationConfig, ticks: int, seed: int = 0) -> np.ndarray:
+    method = Perturbed(_Constant(), config, np.random.default_rng(seed))
+    out = {f"{s}_joint.effort": np.zeros(7) for s in SIDES}
+    torques = np.empty((ticks, len(SIDES), 7))
+    for k in range(ticks):
+        method.leader_torque({}, {}, out)
+        torques[k] = [out[f"{s}_joint.effort"] - 0.25 for s in SIDES]
+    return torques
+
+
+@pytest.mark.parametrize("std, cutoff_hz", [(0.1, 1.0), (0.05, 0.5)])
+def test_exploration_torque_has_the_stated_spread_and_starts_small(std, cutoff_hz):
+    config = PerturbationConfig(std=std, cutoff_hz=cutoff_hz)
+    torques = _run(config, 60_000)  # 120 s at the servo rate
+    assert np.abs(torques[0]).max() < 0.5 * std  # no jump to full spread when it starts
+    settled = torques[5_000:]
+    assert np.std(settled) == pytest.approx(std, rel=0.15)
+    assert np.abs(settled.mean()) < 0.2 * std
+    # Low-passed: one tick barely changes it, unlike white noise of the same spread.
+    assert np.std(np.diff(settled, axis=0)) < 0.2 * std
+    assert np.abs(torques).max() <= config.limit * std + 1e-12
+
+
+def test_exploration_torque_follows_its_seed_and_keeps_the_base_method():
+    config = PerturbationConfig(std=0.1)
+    np.testing.assert_array_equal(_run(config, 200, seed=3), _run(config, 200, seed=3))
+    assert not np.array_equal(_run(config, 200, seed=3), _run(config, 200, seed=4))
+    method = Perturbed(_Constant(), config, np.random.default_rng(0))
+    command: dict = {}
+    method.adjust_command(command)
+    assert command == {"adjusted": True} and method.name == "constant"
+
+
+@pytest.mark.parametrize("kwargs", [{"std": -0.1}, {"cutoff_hz": 0.0}, {"limit": 0.0}])
+def test_bad_perturbation_settings_are_rejected(kwargs):
+    with pytest.raises(ValueError):
+        PerturbationConfig(**kwargs)
+
+
+def test_a_perturbed_episode_differs_records_its_torque_and_keeps_the_operator():
+    plain = run_episode("peg_insert", "factr", "intermediate", 7)
+    pushed = run_episode(
+        "peg_insert", "factr", "intermediate", 7, perturbation=PerturbationConfig(std=0.1)
+    )
+    assert plain.operator == pushed.operator  # the same hand, the same scene
+    assert plain.summary()["perturbation_std"] == 0.0
+    assert pushed.summary()["perturbation_std"] == 0.1
+    n = min(len(plain.frames["timestamp"]), len(pushed.frames["timestamp"]))
+    key = "leader_torque.left_joint.effort"
+    assert not np.allclose(plain.frames[key][:n], pushed.frames[key][:n])
+    with pytest.raises(ValueError, match="no leader"):
+        run_episode("peg_insert", "vr", "intermediate", 7, perturbation=PerturbationConfig(0.1))
+
+
+def test_a_collection_keeps_one_perturbation_level(tmp_path):
+    collect(CollectConfig("peg_insert", episodes=1, seed=20, out=tmp_path, perturb_std=0.1), False)
+    with pytest.raises(DatasetError, match="perturbation_std"):
+        collect(CollectConfig("peg_insert", episodes=2, seed=20, out=tmp_path), False)
+    with pytest.raises(ValueError):
+        CollectConfig("peg_insert", perturb_std=-1.0)
