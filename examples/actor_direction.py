@@ -30,7 +30,9 @@ from teleguide.sim.tasks.peg_insert import SOCKET_H
 class Args:
     task: str  # peg_insert or cup_handover
     model: Path  # checkpoint directory
-    trials: int = 10
+    # 40, not fewer: one trial's operator carries its own bias through the whole approach,
+    # so the mean over 10 trials moved by tens of mm/s between runs of the same model.
+    trials: int = 40
     seed: int = 70_000  # validation operators, never the held-out ones
 
 
@@ -50,9 +52,10 @@ def goal_error(task: str, env: np.ndarray, names: list[str]) -> np.ndarray | Non
 
     if task == "peg_insert":
         hole = vec("socket") + _rotate(vec("socket", "q"), np.array([0, 0, SOCKET_H]))
-        err, lifted = hole - vec("peg"), vec("peg")[2] > 0.1
+        # Heights are in the world frame: the table top is at SceneConfig.table_height.
+        err, lifted = hole - vec("peg"), vec("peg")[2] > SceneConfig().table_height + 0.1
     elif task == "cup_handover":
-        err, lifted = vec("target") - vec("cup"), vec("cup")[1] < -0.1
+        err, lifted = vec("target") - vec("cup"), vec("cup")[1] < -0.1  # across the midline
     else:
         raise KeyError(f"no goal geometry for {task!r}; expected peg_insert or cup_handover")
     near = 0.002 < -err[2] < 0.07 and np.linalg.norm(err[:2]) < 0.04
@@ -92,16 +95,30 @@ def trial(job: tuple[Args, int]) -> tuple[str, list[tuple[float, float]]]:
     return skill, rows
 
 
+def pooled_mean_and_error(per_trial: list[np.ndarray], resamples: int = 1000) -> np.ndarray:
+    """Mean over all frames of each column, and its standard error from resampling whole
+    trials (frames of one trial are not independent of each other)."""
+    kept = [r for r in per_trial if len(r)]
+    rng = np.random.default_rng(0)
+    means = [
+        np.concatenate([kept[i] for i in rng.integers(len(kept), size=len(kept))]).mean(0)
+        for _ in range(resamples)
+    ]
+    return np.stack([np.concatenate(kept).mean(0), np.std(means, axis=0)])
+
+
 def main(args: Args) -> None:
     with Pool(2) as pool:
         results = pool.map(trial, [(args, i) for i in range(args.trials)])
-    rows = np.array([r for _, trial_rows in results for r in trial_rows])
-    if not len(rows):
+    per_trial = [np.array(trial_rows).reshape(-1, 2) for _, trial_rows in results]
+    frames = sum(len(r) for r in per_trial)
+    if not frames:
         print("no frames in the approach window")
         return
-    print(f"{args.task}: {len(rows)} frames in the last 7 cm of {args.trials} trials")
-    print(f"toward the goal, actor:    {rows[:, 0].mean():+.1f} mm/s")
-    print(f"toward the goal, operator: {rows[:, 1].mean():+.1f} mm/s")
+    (actor, operator), (actor_se, operator_se) = pooled_mean_and_error(per_trial)
+    print(f"{args.task}: {frames} frames in the last 7 cm of {args.trials} trials")
+    print(f"toward the goal, actor:    {actor:+.1f} +- {actor_se:.1f} mm/s")
+    print(f"toward the goal, operator: {operator:+.1f} +- {operator_se:.1f} mm/s")
 
 
 if __name__ == "__main__":

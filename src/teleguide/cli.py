@@ -116,16 +116,29 @@ def collect(
     workers: int = 1,
     model: Path | None = None,
     perturb_std: float = 0.0,
+    perturb_hz: float = 1.0,
 ) -> None:
     """Collect episodes with simulated operators into a LeRobot v3 dataset at ``out``
     (resumed when it exists), and write its summary.json. ``perturb_std`` (Nm) adds a
-    smooth random exploration torque on the leaders, which the operator corrects."""
+    random exploration torque on the leaders, low-passed at ``perturb_hz``, which the
+    operator feels and corrects."""
     from teleguide.sim.collect import CollectConfig
     from teleguide.sim.collect import collect as run
 
     try:
         summary = run(
-            CollectConfig(task, method, episodes, operators, seed, out, workers, model, perturb_std)
+            CollectConfig(
+                task,
+                method,
+                episodes,
+                operators,
+                seed,
+                out,
+                workers,
+                model,
+                perturb_std,
+                perturb_hz,
+            )
         )
     except (KeyError, ValueError) as error:  # a bad setting, or a folder it cannot resume
         raise SystemExit(f"error: {error}") from None

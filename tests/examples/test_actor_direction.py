@@ -31,3 +31,14 @@ def test_only_tasks_with_a_goal_geometry():
     example = _example()
     with pytest.raises(KeyError, match="no goal geometry"):
         example.goal_error("box_open", np.zeros(14), [])
+
+
+def test_the_error_resamples_whole_trials():
+    example = _example()
+    steady = [np.full((50, 2), v) for v in (1.0, 1.0, 1.0)]
+    spread = [np.full((50, 2), v) for v in (-9.0, 1.0, 11.0)]
+    (mean, _), (error, _) = example.pooled_mean_and_error(steady)
+    assert mean == 1.0 and error == 0.0
+    (mean, _), (error, _) = example.pooled_mean_and_error([*spread, np.zeros((0, 2))])
+    # Frame by frame, 150 samples would give about 0.67; three trials give about 4.7.
+    assert mean == pytest.approx(1.0) and 3.0 < error < 7.0

@@ -82,5 +82,10 @@ def test_a_collection_keeps_one_perturbation_level(tmp_path):
     collect(CollectConfig("peg_insert", episodes=1, seed=20, out=tmp_path, perturb_std=0.1), False)
     with pytest.raises(DatasetError, match="perturbation_std"):
         collect(CollectConfig("peg_insert", episodes=2, seed=20, out=tmp_path), False)
+    with pytest.raises(DatasetError, match="perturbation_hz"):
+        again = CollectConfig(
+            "peg_insert", episodes=2, seed=20, out=tmp_path, perturb_std=0.1, perturb_hz=5.0
+        )
+        collect(again, False)
     with pytest.raises(ValueError):
         CollectConfig("peg_insert", perturb_std=-1.0)

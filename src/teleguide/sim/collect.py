@@ -45,6 +45,12 @@ class CollectConfig:
     model: Path | None = None  # checkpoint for the assisted methods (ours, ablations)
     # Nm, exploration torque on the leaders (PerturbationConfig); 0 collects without.
     perturb_std: float = 0.0
+    perturb_hz: float = 1.0  # its low-pass cut-off
+
+    @property
+    def perturbation(self) -> PerturbationConfig:
+        """The exploration torque this collection adds."""
+        return PerturbationConfig(std=self.perturb_std, cutoff_hz=self.perturb_hz)
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -55,14 +61,13 @@ class CollectConfig:
             raise KeyError(f"unknown operators {self.operators!r}; expected {SKILL_CHOICES}")
         if self.episodes < 1 or self.workers < 1:
             raise ValueError("episodes and workers must be >= 1")
-        PerturbationConfig(std=self.perturb_std)  # validates it
+        _ = self.perturbation  # its checks
 
 
 def _run(
-    args: tuple[str, str, str, int, Path | None, float],
+    args: tuple[str, str, str, int, Path | None, PerturbationConfig],
 ) -> tuple[dict[str, np.ndarray], dict]:
-    task, method, operators, seed, model, std = args
-    perturbation = PerturbationConfig(std=std)
+    task, method, operators, seed, model, perturbation = args
     episode: Episode = run_episode(
         task, method, operators, seed, model=model, perturbation=perturbation
     )
@@ -105,11 +110,12 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
         "code": code_fingerprint(),
         "model": model_fingerprint(config.model),
         "perturbation_std": config.perturb_std,
+        "perturbation_hz": config.perturb_hz,
     }
     _check_made_by(out, writer.episodes, made_by)
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
     jobs = [
-        (*key, config.model, config.perturb_std)
+        (*key, config.model, config.perturbation)
         for i in range(config.episodes)
         if (key := (config.task, config.method, config.operators, config.seed + i)) not in done
     ]
