@@ -14,16 +14,15 @@ from dataclasses import dataclass
 from multiprocessing import Pool
 from pathlib import Path
 
-import mujoco
 import numpy as np
 import tyro
 
 from teleguide.data.schema import action_slices
 from teleguide.robot.kinematics import ArmKinematics
+from teleguide.sim.approach import goal_error, lateral_jacobians
 from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
-from teleguide.sim.tasks.peg_insert import SOCKET_H
 
 
 @dataclass(frozen=True)
@@ -34,32 +33,6 @@ class Args:
     # so the mean over 10 trials moved by tens of mm/s between runs of the same model.
     trials: int = 40
     seed: int = 70_000  # validation operators, never the held-out ones
-
-
-def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
-    out = np.zeros(3)
-    mujoco.mju_rotVecQuat(out, v, quat)
-    return out
-
-
-def goal_error(task: str, env: np.ndarray, names: list[str]) -> np.ndarray | None:
-    """Goal minus held part (m), or None outside the last 7 cm of the approach."""
-    at = {n: i for i, n in enumerate(names)}
-
-    def vec(body: str, part: str = "") -> np.ndarray:
-        keys = [f"{body}.{part}{a}" for a in ("wxyz" if part else "xyz")]
-        return env[[at[k] for k in keys]]
-
-    if task == "peg_insert":
-        hole = vec("socket") + _rotate(vec("socket", "q"), np.array([0, 0, SOCKET_H]))
-        # Heights are in the world frame: the table top is at SceneConfig.table_height.
-        err, lifted = hole - vec("peg"), vec("peg")[2] > SceneConfig().table_height + 0.1
-    elif task == "cup_handover":
-        err, lifted = vec("target") - vec("cup"), vec("cup")[1] < -0.1  # across the midline
-    else:
-        raise KeyError(f"no goal geometry for {task!r}; expected peg_insert or cup_handover")
-    near = 0.002 < -err[2] < 0.07 and np.linalg.norm(err[:2]) < 0.04
-    return err if lifted and near else None
 
 
 def _toward(velocity: dict[str, np.ndarray], moving, unit: np.ndarray) -> float:
@@ -77,18 +50,14 @@ def trial(job: tuple[Args, int]) -> tuple[str, list[tuple[float, float]]]:
     f = run_episode(args.task, "ours", skill, args.seed + i, model=args.model).frames
     command = {s: f[f"action.{s}_joint.vel"] for s in action_slices()}
     suggested = {s: f["assist.a_assist"][:, joints] for s, joints in action_slices().items()}
-    # The peg moves relative to a socket the other hand holds; the cup's target is fixed.
-    arms = {"peg_insert": (("right", 1), ("left", -1)), "cup_handover": (("right", 1),)}
     rows = []
     for t in range(5, len(f["timestamp"])):
         err = goal_error(args.task, f["environment_state"][t], names)
         if err is None or np.linalg.norm(err[:2]) < 0.0015:
             continue
         unit = err[:2] / np.linalg.norm(err[:2])
-        moving = [
-            (sign, kin.jacobian(f[f"follower.{s}_joint.pos"][t])[:2], s)
-            for s, sign in arms[args.task]
-        ]
+        joints = {s: f[f"follower.{s}_joint.pos"][t] for s in command}
+        moving = lateral_jacobians(args.task, kin, joints)
         actor = {s: suggested[s][t] for s in suggested}
         operator = {s: command[s][t - 5 : t].mean(0) for s in command}
         rows.append(tuple(_toward(v, moving, unit) for v in (actor, operator)))

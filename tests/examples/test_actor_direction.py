@@ -27,12 +27,6 @@ def test_a_guided_peg_trial_gives_speeds_toward_the_hole(tiny_model):
     assert np.mean([operator for _, operator in rows]) > 0
 
 
-def test_only_tasks_with_a_goal_geometry():
-    example = _example()
-    with pytest.raises(KeyError, match="no goal geometry"):
-        example.goal_error("box_open", np.zeros(14), [])
-
-
 def test_the_error_resamples_whole_trials():
     example = _example()
     steady = [np.full((50, 2), v) for v in (1.0, 1.0, 1.0)]

@@ -131,12 +131,12 @@ def run_episode(
     scene: SceneConfig = SceneConfig(),
     limits: SafetyLimits = SafetyLimits(),
     vr: VRConfig = VRConfig(),
-    model: Path | str | None = None,
+    model: Path | str | NumpyModel | None = None,
     guidance: GuidanceConfig = GuidanceConfig(),
     perturbation: PerturbationConfig = PerturbationConfig(),
 ) -> Episode:
-    """Run one episode to success, failure or time-out; assisted methods read the
-    checkpoint directory ``model`` (no model: they render no guidance). A
+    """Run one episode to success, failure or time-out; assisted methods use ``model``, a
+    checkpoint directory or a loaded model (no model: they render no guidance). A
     ``perturbation`` with ``std > 0`` adds exploration torque on the leaders (for data
     collection; the methods under evaluation run without it)."""
     if method not in METHODS:
@@ -246,15 +246,18 @@ def run_episode(
 _MODELS: dict[str, NumpyModel] = {}
 
 
-def _load_model(path: Path | str | None, task: Task) -> NumpyModel | None:
-    """The checkpoint at ``path``, once per process, refused unless it reads this task's
-    observation and writes the platform's action."""
+def _load_model(path: Path | str | NumpyModel | None, task: Task) -> NumpyModel | None:
+    """The checkpoint at ``path`` (read once per process) or a model already in memory,
+    refused unless it reads this task's observation and writes the platform's action."""
     if path is None:
         return None
-    key = str(Path(path).resolve())
-    if key not in _MODELS:
-        _MODELS[key] = NumpyModel.load(path)
-    model = _MODELS[key]
+    if not isinstance(path, (str, Path)):
+        model = path  # anything with NumpyModel's evaluate, sizes and calibration
+    else:
+        key = str(Path(path).resolve())
+        if key not in _MODELS:
+            _MODELS[key] = NumpyModel.load(path)
+        model = _MODELS[key]
     wanted = (len(state_names()) + len(task.feature_names()), len(action_names()))
     if (model.obs_dim, model.act_dim) != wanted:
         raise ValueError(

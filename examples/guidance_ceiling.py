@@ -1,0 +1,119 @@
+"""How much could the guidance help if its direction were right? (peg over the hole, cup
+over its target)
+
+Runs ``factr`` and ``ours`` on validation operators. Here ``ours`` keeps the trained critic's
+intensity but takes its direction from an actor that knows the goal: the operator's own
+command plus a lateral correction toward the true goal, proportional to the offset and
+capped. With gain 0 the guidance only renders the operator's own command back; the gap
+between gain 0 and a gain above it is what a perfect actor could add, at each velocity
+gain ``K_max`` of the rendering. A learned actor can only do worse.
+
+    python examples/guidance_ceiling.py --task peg_insert --model runs/models/peg_insert
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from multiprocessing import Pool
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+from teleguide.assist.guidance import GuidanceConfig
+from teleguide.data.schema import action_slices, state_names
+from teleguide.learn.export import NumpyModel
+from teleguide.robot.kinematics import ArmKinematics
+from teleguide.sim.approach import goal_error, lateral_jacobians
+from teleguide.sim.rollout import run_episode
+from teleguide.sim.scene import SceneConfig
+from teleguide.sim.tasks import get_task
+
+
+@dataclass(frozen=True)
+class Args:
+    task: str  # peg_insert or cup_handover
+    model: Path  # checkpoint directory: its critic sets the intensity
+    trials: int = 40
+    seed: int = 70_000  # validation operators, never the held-out ones
+    k_max: tuple[float, ...] = (1.0, 15.0)  # Nm s/rad, velocity gains to compare
+    gain: float = 6.0  # 1/s, lateral correction per metre of offset
+    cap: float = 0.03  # m/s, largest correction
+    window: float = 0.10  # m above the goal where the correction acts
+
+
+class GoalSeekingActor:
+    """A trained model's critic, with an actor that knows the goal from the features:
+    ``a = a_tele + J^+ v``, ``v = gain * offset`` capped at ``cap`` (split over the arms
+    that carry the part or the goal)."""
+
+    def __init__(self, model: NumpyModel, task: str, gain: float, cap: float, window: float):
+        self.model, self.task, self.gain, self.cap, self.window = model, task, gain, cap, window
+        self.calibration = model.calibration
+        self.obs_dim, self.act_dim = model.obs_dim, model.act_dim
+        self.kin = ArmKinematics(SceneConfig().follower)
+        names = state_names()
+        self._n_state = len(names)
+        self._joints = {
+            s: [names.index(f"{s}_joint{j}.pos") for j in range(1, 8)] for s in action_slices()
+        }
+        self._features = get_task(task).feature_names()
+
+    def correction(self, s: np.ndarray) -> np.ndarray:
+        """Joint-velocity correction (action units) for one raw observation."""
+        out = np.zeros(self.act_dim)
+        err = goal_error(self.task, s[self._n_state :], self._features, self.window)
+        if err is None:
+            return out
+        v = self.gain * err[:2]
+        v *= min(1.0, self.cap / max(float(np.linalg.norm(v)), 1e-12))
+        joints = {side: s[index] for side, index in self._joints.items()}
+        moving = lateral_jacobians(self.task, self.kin, joints)
+        for sign, jacobian, side in moving:
+            out[action_slices()[side]] += sign * np.linalg.pinv(jacobian) @ (v / len(moving))
+        return out
+
+    def evaluate(self, s: np.ndarray, a: np.ndarray, failure: bool = True):
+        """The critic's score of ``a`` and the goal-seeking action (batch first)."""
+        q, p, _ = self.model.evaluate(s, a, failure)
+        act = np.asarray(a, dtype=np.float64) + np.stack([self.correction(x) for x in s])
+        return q, p, act
+
+
+def trial(job: tuple[Args, str, float, float, int]) -> tuple[str, str, float]:
+    """One validation trial: (configuration, cause, end time)."""
+    args, name, k_max, gain, i = job
+    skill = "intermediate" if i % 2 == 0 else "novice"
+    if name == "factr":
+        episode = run_episode(args.task, "factr", skill, args.seed + i)
+    else:
+        model = NumpyModel.load(args.model)
+        actor = GoalSeekingActor(model, args.task, gain, args.cap, args.window)
+        guidance = GuidanceConfig(K_max=k_max)
+        episode = run_episode(
+            args.task, "ours", skill, args.seed + i, model=actor, guidance=guidance
+        )
+    return name, episode.outcome.cause, episode.outcome.time
+
+
+def main(args: Args) -> None:
+    configs = [("factr", 0.0, 0.0)]
+    for k in args.k_max:
+        configs += [(f"K_max {k:g}, gain {g:g}", k, g) for g in (0.0, args.gain)]
+    jobs = [(args, name, k, g, i) for name, k, g in configs for i in range(args.trials)]
+    with Pool(2) as pool:
+        results = pool.map(trial, jobs, chunksize=1)
+    print(f"{args.task}, {args.trials} validation trials from seed {args.seed}")
+    print("| configuration | success | mean time (s) | failures |")
+    print("|---|---|---|---|")
+    for name, _, _ in configs:
+        rows = [(cause, t) for n, cause, t in results if n == name]
+        times = [t for cause, t in rows if cause == "success"]
+        causes = sorted({c for c, _ in rows if c != "success"})
+        failures = ", ".join(f"{c} {sum(r == c for r, _ in rows)}" for c in causes)
+        mean = f"{np.mean(times):.2f}" if times else "-"
+        print(f"| {name} | {len(times)}/{len(rows)} | {mean} | {failures} |")
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

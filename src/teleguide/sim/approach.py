@@ -1,0 +1,62 @@
+"""The final approach of a held part to its goal, read from the observation's object
+features: where the part is off its goal, and which arms move it there.
+
+Only the tasks whose failure hangs on a lateral placement have one: the peg over its hole
+(the left hand presents the socket, the right carries the peg) and the cup over its target
+mark. Diagnostics use it to ask whether a suggested motion points toward the goal.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from teleguide.robot.kinematics import ArmKinematics
+from teleguide.sim.scene import SceneConfig
+from teleguide.sim.tasks.peg_insert import SOCKET_H
+
+# Arms whose tool motion moves the part relative to its goal, with the sign of that motion:
+# the peg moves relative to a socket that the other hand holds; the cup's target is fixed.
+CARRIERS: dict[str, tuple[tuple[str, int], ...]] = {
+    "peg_insert": (("right", 1), ("left", -1)),
+    "cup_handover": (("right", 1),),
+}
+WINDOW = 0.07  # m above the goal where the approach counts as final
+REACH = 0.04  # m, largest lateral offset that still counts as approaching this goal
+
+
+def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    out = np.zeros(3)
+    mujoco.mju_rotVecQuat(out, v, quat)
+    return out
+
+
+def goal_error(
+    task: str, features: np.ndarray, names: list[str], window: float = WINDOW
+) -> np.ndarray | None:
+    """Goal minus held part (m, world frame), or None outside the last ``window`` metres
+    of the approach. ``features`` are the task's object features, named by ``names``."""
+    if task not in CARRIERS:
+        raise KeyError(f"no goal geometry for {task!r}; expected one of {sorted(CARRIERS)}")
+    at = {n: i for i, n in enumerate(names)}
+
+    def vec(body: str, part: str = "") -> np.ndarray:
+        keys = [f"{body}.{part}{a}" for a in ("wxyz" if part else "xyz")]
+        return features[[at[k] for k in keys]]
+
+    if task == "peg_insert":
+        hole = vec("socket") + _rotate(vec("socket", "q"), np.array([0, 0, SOCKET_H]))
+        # Heights are in the world frame: the table top is at SceneConfig.table_height.
+        err, lifted = hole - vec("peg"), vec("peg")[2] > SceneConfig().table_height + 0.1
+    else:
+        err, lifted = vec("target") - vec("cup"), vec("cup")[1] < -0.1  # across the midline
+    near = 0.002 < -err[2] < window and np.linalg.norm(err[:2]) < REACH
+    return err if lifted and near else None
+
+
+def lateral_jacobians(
+    task: str, kin: ArmKinematics, joint_pos: dict[str, np.ndarray]
+) -> list[tuple[int, np.ndarray, str]]:
+    """(sign, horizontal tool Jacobian, side) of each arm that carries the part or its goal:
+    the part's lateral velocity relative to its goal is the signed sum of ``J dq``."""
+    return [(sign, kin.jacobian(joint_pos[side])[:2], side) for side, sign in CARRIERS[task]]

@@ -1,0 +1,75 @@
+"""The goal-seeking actor of the ceiling example moves the part toward its goal, at the
+speed it states, and a trial runs end to end."""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from teleguide.data.schema import action_slices, episode_frames
+from teleguide.learn.export import NumpyModel
+from teleguide.robot.kinematics import ArmKinematics
+from teleguide.sim.approach import goal_error, lateral_jacobians
+from teleguide.sim.rollout import run_episode
+from teleguide.sim.scene import SceneConfig
+from teleguide.sim.tasks import get_task
+
+EXAMPLE = Path(__file__).parents[2] / "examples" / "guidance_ceiling.py"
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location("guidance_ceiling", EXAMPLE)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def approach_frames():
+    """Observations of a factr peg trial in its final approach, with their offsets."""
+    frames = episode_frames(run_episode("peg_insert", "factr", "intermediate", 70_000))
+    names = get_task("peg_insert").feature_names()
+    kept = []
+    state, env_state = frames["observation.state"], frames["observation.environment_state"]
+    for s, env in zip(state, env_state, strict=True):
+        err = goal_error("peg_insert", env, names, window=0.10)
+        if err is not None and np.linalg.norm(err[:2]) > 0.001:
+            kept.append((np.concatenate([s, env]), err))
+    assert kept, "the trial never reached the final approach"
+    return kept
+
+
+@pytest.mark.parametrize("gain, cap", [(6.0, 0.03), (50.0, 0.01)])
+def test_the_correction_closes_on_the_goal_at_the_stated_speed(
+    tiny_model, approach_frames, gain, cap
+):
+    example = _example()
+    actor = example.GoalSeekingActor(NumpyModel.load(tiny_model), "peg_insert", gain, cap, 0.10)
+    kin = ArmKinematics(SceneConfig().follower)
+    for s, err in approach_frames[:: max(1, len(approach_frames) // 10)]:
+        da = actor.correction(s)
+        joints = {side: s[actor._joints[side]] for side in action_slices()}
+        moving = lateral_jacobians("peg_insert", kin, joints)
+        v = sum(sign * jacobian @ da[action_slices()[side]] for sign, jacobian, side in moving)
+        wanted = gain * err[:2] * min(1.0, cap / (gain * np.linalg.norm(err[:2])))
+        np.testing.assert_allclose(v, wanted, atol=1e-6)
+
+
+def test_without_gain_it_suggests_the_operators_own_command(tiny_model, approach_frames):
+    example = _example()
+    actor = example.GoalSeekingActor(NumpyModel.load(tiny_model), "peg_insert", 0.0, 0.03, 0.1)
+    s = np.stack([s for s, _ in approach_frames[:3]])
+    a = np.random.default_rng(0).normal(size=(3, actor.act_dim))
+    q, _, suggested = actor.evaluate(s, a)
+    np.testing.assert_allclose(suggested, a)
+    np.testing.assert_allclose(q, NumpyModel.load(tiny_model).score(s, a)[0])
+
+
+def test_a_ceiling_trial_runs(tiny_model):
+    example = _example()
+    args = example.Args("peg_insert", tiny_model, trials=1)
+    name, cause, time = example.trial((args, "ours", 15.0, 6.0, 0))
+    assert name == "ours" and isinstance(cause, str) and time > 0

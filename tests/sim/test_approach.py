@@ -1,0 +1,48 @@
+"""The final-approach geometry: offsets read from features, and the window it covers."""
+
+import numpy as np
+import pytest
+
+from teleguide.robot.kinematics import ArmKinematics
+from teleguide.sim.approach import goal_error, lateral_jacobians
+from teleguide.sim.scene import SceneConfig
+from teleguide.sim.tasks import get_task
+from teleguide.sim.tasks.peg_insert import SOCKET_H
+
+TABLE = SceneConfig().table_height
+
+
+def _peg_features(peg_offset) -> tuple[np.ndarray, list[str]]:
+    names = get_task("peg_insert").feature_names()
+    values = dict.fromkeys(names, 0.0)
+    socket = np.array([0.45, 0.0, TABLE + 0.16 - SOCKET_H])
+    for axis, v in zip("xyz", socket, strict=True):
+        values[f"socket.{axis}"] = v
+    peg = socket + np.array([0.0, 0.0, SOCKET_H]) + np.asarray(peg_offset)
+    for axis, v in zip("xyz", peg, strict=True):
+        values[f"peg.{axis}"] = v
+    values["socket.qw"] = values["peg.qw"] = 1.0
+    return np.array([values[n] for n in names]), names
+
+
+def test_peg_offset_is_the_hole_minus_the_peg_inside_the_window():
+    err = goal_error("peg_insert", *_peg_features([0.005, -0.002, 0.03]))
+    np.testing.assert_allclose(err, [-0.005, 0.002, -0.03], atol=1e-9)
+
+
+@pytest.mark.parametrize("offset", [[0.0, 0.0, 0.10], [0.06, 0.0, 0.03], [0.0, 0.0, -0.01]])
+def test_outside_the_final_approach_there_is_no_offset(offset):
+    assert goal_error("peg_insert", *_peg_features(offset)) is None
+
+
+def test_only_tasks_with_a_goal_geometry():
+    with pytest.raises(KeyError, match="no goal geometry"):
+        goal_error("box_open", np.zeros(14), [])
+
+
+def test_the_socket_hand_moves_the_goal_the_other_way():
+    kin = ArmKinematics(SceneConfig().follower)
+    q = np.zeros(7)
+    moving = lateral_jacobians("peg_insert", kin, {"left": q, "right": q})
+    assert [(sign, side) for sign, _, side in moving] == [(1, "right"), (-1, "left")]
+    assert all(jacobian.shape == (2, 7) for _, jacobian, _ in moving)
