@@ -39,7 +39,9 @@ class Args:
     k_max: tuple[float, ...] = (1.0, 15.0)  # Nm s/rad, velocity gains to compare
     gain: float = 6.0  # 1/s, lateral correction per metre of offset
     cap: float = 0.03  # m/s, largest correction
-    window: float = 0.10  # m above the goal where the correction acts
+    window: float = 0.10  # m above the goal where the correction starts
+    floor: float = -0.03  # m, where it stops: 3 cm into the hole, where a peg jams
+    fixed_g: float | None = None  # a constant intensity instead of the critic's
 
 
 class GoalSeekingActor:
@@ -47,8 +49,17 @@ class GoalSeekingActor:
     ``a = a_tele + J^+ v``, ``v = gain * offset`` capped at ``cap`` (split over the arms
     that carry the part or the goal)."""
 
-    def __init__(self, model: NumpyModel, task: str, gain: float, cap: float, window: float):
-        self.model, self.task, self.gain, self.cap, self.window = model, task, gain, cap, window
+    def __init__(
+        self,
+        model: NumpyModel,
+        task: str,
+        gain: float,
+        cap: float,
+        window: float = 0.10,
+        floor: float = -0.03,
+    ):
+        self.model, self.task, self.gain, self.cap = model, task, gain, cap
+        self.window, self.floor = window, floor
         self.calibration = model.calibration
         self.obs_dim, self.act_dim = model.obs_dim, model.act_dim
         self.kin = ArmKinematics(SceneConfig().follower)
@@ -62,7 +73,7 @@ class GoalSeekingActor:
     def correction(self, s: np.ndarray) -> np.ndarray:
         """Joint-velocity correction (action units) for one raw observation."""
         out = np.zeros(self.act_dim)
-        err = goal_error(self.task, s[self._n_state :], self._features, self.window)
+        err = goal_error(self.task, s[self._n_state :], self._features, self.window, self.floor)
         if err is None:
             return out
         v = self.gain * err[:2]
@@ -80,20 +91,25 @@ class GoalSeekingActor:
         return q, p, act
 
 
-def trial(job: tuple[Args, str, float, float, int]) -> tuple[str, str, float]:
-    """One validation trial: (configuration, cause, end time)."""
+def trial(job: tuple[Args, str, float, float, int]) -> tuple[str, str, float, float]:
+    """One validation trial: (configuration, cause, end time, mean intensity over the
+    final approach; NaN for factr or when it never got there)."""
     args, name, k_max, gain, i = job
     skill = "intermediate" if i % 2 == 0 else "novice"
     if name == "factr":
         episode = run_episode(args.task, "factr", skill, args.seed + i)
-    else:
-        model = NumpyModel.load(args.model)
-        actor = GoalSeekingActor(model, args.task, gain, args.cap, args.window)
-        guidance = GuidanceConfig(K_max=k_max)
-        episode = run_episode(
-            args.task, "ours", skill, args.seed + i, model=actor, guidance=guidance
-        )
-    return name, episode.outcome.cause, episode.outcome.time
+        return name, episode.outcome.cause, episode.outcome.time, float("nan")
+    model = NumpyModel.load(args.model)
+    actor = GoalSeekingActor(model, args.task, gain, args.cap, args.window, args.floor)
+    guidance = GuidanceConfig(K_max=k_max, fixed_g=args.fixed_g)
+    episode = run_episode(args.task, "ours", skill, args.seed + i, model=actor, guidance=guidance)
+    f, names = episode.frames, get_task(args.task).feature_names()
+    near = [
+        goal_error(args.task, e, names, args.window, args.floor) is not None
+        for e in f["environment_state"]
+    ]
+    g = f["assist.g"][np.array(near, dtype=bool)]
+    return name, episode.outcome.cause, episode.outcome.time, float(g.mean()) if len(g) else np.nan
 
 
 def main(args: Args) -> None:
@@ -103,16 +119,19 @@ def main(args: Args) -> None:
     jobs = [(args, name, k, g, i) for name, k, g in configs for i in range(args.trials)]
     with Pool(2) as pool:
         results = pool.map(trial, jobs, chunksize=1)
-    print(f"{args.task}, {args.trials} validation trials from seed {args.seed}")
-    print("| configuration | success | mean time (s) | failures |")
-    print("|---|---|---|---|")
+    intensity = "critic's" if args.fixed_g is None else f"fixed at {args.fixed_g:g}"
+    print(f"{args.task}, {args.trials} validation trials from seed {args.seed}, g {intensity}")
+    print("| configuration | success | mean time (s) | g in the final approach | failures |")
+    print("|---|---|---|---|---|")
     for name, _, _ in configs:
-        rows = [(cause, t) for n, cause, t in results if n == name]
+        rows = [(cause, t) for n, cause, t, _ in results if n == name]
+        g = [x for n, _, _, x in results if n == name and np.isfinite(x)]
         times = [t for cause, t in rows if cause == "success"]
         causes = sorted({c for c, _ in rows if c != "success"})
         failures = ", ".join(f"{c} {sum(r == c for r, _ in rows)}" for c in causes)
         mean = f"{np.mean(times):.2f}" if times else "-"
-        print(f"| {name} | {len(times)}/{len(rows)} | {mean} | {failures} |")
+        g_mean = f"{np.mean(g):.2f}" if g else "-"
+        print(f"| {name} | {len(times)}/{len(rows)} | {mean} | {g_mean} | {failures} |")
 
 
 if __name__ == "__main__":

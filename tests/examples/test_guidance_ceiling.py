@@ -71,5 +71,6 @@ def test_without_gain_it_suggests_the_operators_own_command(tiny_model, approach
 def test_a_ceiling_trial_runs(tiny_model):
     example = _example()
     args = example.Args("peg_insert", tiny_model, trials=1)
-    name, cause, time = example.trial((args, "ours", 15.0, 6.0, 0))
+    name, cause, time, g = example.trial((args, "ours", 15.0, 6.0, 0))
     assert name == "ours" and isinstance(cause, str) and time > 0
+    assert np.isnan(g) or 0.0 <= g <= 1.0

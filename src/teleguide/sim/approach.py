@@ -22,6 +22,9 @@ CARRIERS: dict[str, tuple[tuple[str, int], ...]] = {
     "cup_handover": (("right", 1),),
 }
 WINDOW = 0.07  # m above the goal where the approach counts as final
+# m above the goal where it ends: 2 mm, so that a part resting on or in its goal is not
+# approaching it; a negative value follows the part into the hole.
+FLOOR = 0.002
 REACH = 0.04  # m, largest lateral offset that still counts as approaching this goal
 
 
@@ -32,10 +35,15 @@ def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def goal_error(
-    task: str, features: np.ndarray, names: list[str], window: float = WINDOW
+    task: str,
+    features: np.ndarray,
+    names: list[str],
+    window: float = WINDOW,
+    floor: float = FLOOR,
 ) -> np.ndarray | None:
-    """Goal minus held part (m, world frame), or None outside the last ``window`` metres
-    of the approach. ``features`` are the task's object features, named by ``names``."""
+    """Goal minus held part (m, world frame), or None unless the part is between ``floor``
+    and ``window`` metres above its goal. ``features`` are the task's object features,
+    named by ``names``."""
     if task not in CARRIERS:
         raise KeyError(f"no goal geometry for {task!r}; expected one of {sorted(CARRIERS)}")
     at = {n: i for i, n in enumerate(names)}
@@ -50,7 +58,7 @@ def goal_error(
         err, lifted = hole - vec("peg"), vec("peg")[2] > SceneConfig().table_height + 0.1
     else:
         err, lifted = vec("target") - vec("cup"), vec("cup")[1] < -0.1  # across the midline
-    near = 0.002 < -err[2] < window and np.linalg.norm(err[:2]) < REACH
+    near = floor < -err[2] < window and np.linalg.norm(err[:2]) < REACH
     return err if lifted and near else None
 
 
