@@ -1,0 +1,87 @@
+"""Does the critic score a motion toward the goal above one away from it? (peg, cup)
+
+The actor follows the critic's action gradient, so it can only learn a correction the
+critic ranks. Over the final approach in the checkpoint's own held-out episodes, this adds
+a lateral tool velocity of ``speed`` toward the goal to the operator's recorded command,
+and as much away from it, and reports the critic's score difference (toward - away), in
+units of Q and as a fraction of the spread of Q over those frames. The actor's suggestion
+and the operator's command are projected on the same direction, as in actor_direction.py.
+
+    python examples/critic_preference.py --task peg_insert --model runs/models/peg_insert
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+from teleguide.data.reader import load_dataset
+from teleguide.data.schema import ACTION, ENVIRONMENT, STATE, action_slices, state_names
+from teleguide.learn.export import NumpyModel
+from teleguide.robot.kinematics import ArmKinematics
+from teleguide.sim.approach import goal_error, lateral_jacobians
+from teleguide.sim.scene import SceneConfig
+from teleguide.sim.tasks import get_task
+
+
+@dataclass(frozen=True)
+class Args:
+    task: str  # peg_insert or cup_handover
+    model: Path  # checkpoint directory; its config names its dataset and held-out split
+    speed: float = 0.01  # m/s of lateral tool velocity added toward and away from the goal
+
+
+def preference(args: Args) -> np.ndarray:
+    """Rows of (Q toward - Q away, Q of the command, actor and operator toward the goal
+    in mm/s), one per held-out frame in the final approach."""
+    info = json.loads((Path(args.model) / "config.json").read_text())["dataset"]
+    dataset = load_dataset(info["root"])
+    model = NumpyModel.load(args.model)
+    kin = ArmKinematics(SceneConfig().follower)
+    features = get_task(args.task).feature_names()
+    names = state_names()
+    joints = {s: [names.index(f"{s}_joint{j}.pos") for j in range(1, 8)] for s in action_slices()}
+    rows = []
+    for e in info["heldout_episodes"]:
+        f = dataset.episode(e)
+        for s_t, env, a in zip(f[STATE], f[ENVIRONMENT], f[ACTION], strict=True):
+            err = goal_error(args.task, env, features)
+            if err is None or np.linalg.norm(err[:2]) < 0.0015:
+                continue
+            unit = err[:2] / np.linalg.norm(err[:2])
+            moving = lateral_jacobians(args.task, kin, {s: s_t[j] for s, j in joints.items()})
+            push = np.zeros_like(a)
+            for sign, jacobian, side in moving:
+                step = np.linalg.pinv(jacobian) @ (unit * args.speed / len(moving))
+                push[action_slices()[side]] = sign * step
+            s = np.repeat(np.concatenate([s_t, env])[None], 3, axis=0)
+            q, _, pi = model.evaluate(s, np.stack([a, a + push, a - push]), failure=False)
+
+            def toward(action: np.ndarray, moving=moving, unit=unit) -> float:
+                v = sum(sg * jac @ action[action_slices()[sd]] for sg, jac, sd in moving)
+                return 1000 * float(v @ unit)
+
+            rows.append((q[1] - q[2], q[0], toward(pi[0]), toward(a)))
+    return np.array(rows).reshape(-1, 4)
+
+
+def main(args: Args) -> None:
+    rows = preference(args)
+    if not len(rows):
+        print("no held-out frames in the approach window")
+        return
+    gap, q = rows[:, 0], rows[:, 1]
+    print(f"{args.task}: {len(rows)} held-out frames in the final approach")
+    print(f"Q(toward) - Q(away), {1000 * args.speed:g} mm/s each way: {gap.mean():+.3f}")
+    print(f"  as a fraction of the spread (std) of Q there: {gap.mean() / q.std():+.4f}")
+    print(f"  frames where toward scores higher: {np.mean(gap > 0):.2f}")
+    print(f"toward the goal, actor:    {rows[:, 2].mean():+.1f} mm/s")
+    print(f"toward the goal, operator: {rows[:, 3].mean():+.1f} mm/s")
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

@@ -1,0 +1,36 @@
+"""The critic-preference example scores pushes toward and away from the goal on the
+checkpoint's own held-out frames."""
+
+import importlib.util
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from teleguide.learn.export import NumpyModel
+
+EXAMPLE = Path(__file__).parents[2] / "examples" / "critic_preference.py"
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location("critic_preference", EXAMPLE)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_rows_are_scores_of_the_held_out_approach(tiny_model):
+    example = _example()
+    args = example.Args("peg_insert", tiny_model)
+    rows = example.preference(args)
+    held = json.loads((tiny_model / "config.json").read_text())["dataset"]["heldout_episodes"]
+    assert held and len(rows) > 0 and rows.shape[1] == 4 and np.isfinite(rows).all()
+    # The command's own score is the model's score of the recorded frame.
+    assert np.abs(rows[:, 1]).max() <= NumpyModel.load(tiny_model).q_bound
+    # With no push the two scores meet.
+    small = example.preference(replace(args, speed=1e-9))
+    np.testing.assert_allclose(small[:, 0], 0.0, atol=1e-4)
+    np.testing.assert_allclose(small[:, 1:], rows[:, 1:])
