@@ -121,17 +121,26 @@ def main(args: Args) -> None:
         results = pool.map(trial, jobs, chunksize=1)
     intensity = "critic's" if args.fixed_g is None else f"fixed at {args.fixed_g:g}"
     print(f"{args.task}, {args.trials} validation trials from seed {args.seed}, g {intensity}")
-    print("| configuration | success | mean time (s) | g in the final approach | failures |")
-    print("|---|---|---|---|---|")
+    # Paired: the mean time difference to factr over the trials both completed, which a
+    # mean over successes mixes with which trials succeeded.
+    print("| configuration | success | mean time (s) | paired (s) | g in the approach | failures |")
+    print("|---|---|---|---|---|---|")
+    done = {
+        i: t
+        for (_, n, _, _, i), (_, c, t, _) in zip(jobs, results, strict=True)
+        if n == "factr" and c == "success"
+    }
     for name, _, _ in configs:
         rows = [(cause, t) for n, cause, t, _ in results if n == name]
+        both = [t - done[i] for i, (c, t) in enumerate(rows) if c == "success" and i in done]
+        paired = f"{np.mean(both):+.2f}" if both else "-"
         g = [x for n, _, _, x in results if n == name and np.isfinite(x)]
         times = [t for cause, t in rows if cause == "success"]
         causes = sorted({c for c, _ in rows if c != "success"})
         failures = ", ".join(f"{c} {sum(r == c for r, _ in rows)}" for c in causes)
         mean = f"{np.mean(times):.2f}" if times else "-"
         g_mean = f"{np.mean(g):.2f}" if g else "-"
-        print(f"| {name} | {len(times)}/{len(rows)} | {mean} | {g_mean} | {failures} |")
+        print(f"| {name} | {len(times)}/{len(rows)} | {mean} | {paired} | {g_mean} | {failures} |")
 
 
 if __name__ == "__main__":
