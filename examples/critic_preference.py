@@ -5,7 +5,8 @@ critic ranks. Over the final approach in the checkpoint's own held-out episodes,
 a lateral tool velocity of ``speed`` toward the goal to the operator's recorded command,
 and as much away from it, and reports the critic's score difference (toward - away), in
 units of Q and as a fraction of the spread of Q over those frames. The actor's suggestion
-and the operator's command are projected on the same direction, as in actor_direction.py.
+and the operator's command are projected on the same direction, as in actor_direction.py,
+and a linear fit says how much of the commands the state alone predicts.
 
     python examples/critic_preference.py --task peg_insert --model runs/models/peg_insert
 """
@@ -69,6 +70,27 @@ def preference(args: Args) -> np.ndarray:
     return np.array(rows).reshape(-1, 4)
 
 
+def explained_by_state(args: Args) -> float:
+    """Share of the joint-velocity commands' variance that a linear fit from the state
+    explains on the held-out episodes (fitted on the training ones): near 1, each command
+    is close to a function of the state, and the data hold few other actions to rank."""
+    info = json.loads((Path(args.model) / "config.json").read_text())["dataset"]
+    dataset = load_dataset(info["root"])
+    joints = np.concatenate([np.arange(s.start, s.stop) for s in action_slices().values()])
+
+    def stack(episodes: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        frames = [dataset.episode(e) for e in episodes]
+        x = np.concatenate([np.concatenate([f[STATE], f[ENVIRONMENT]], 1) for f in frames])
+        return x, np.concatenate([f[ACTION][:, joints] for f in frames])
+
+    (x, y), (x_held, y_held) = stack(info["train_episodes"]), stack(info["heldout_episodes"])
+    mean, std = x.mean(0), x.std(0) + 1e-6
+    design = np.c_[(x - mean) / std, np.ones(len(x))]
+    w = np.linalg.solve(design.T @ design + 1e-3 * np.eye(design.shape[1]), design.T @ y)
+    residual = y_held - np.c_[(x_held - mean) / std, np.ones(len(x_held))] @ w
+    return float(np.mean(1.0 - residual.var(0) / y_held.var(0)))
+
+
 def main(args: Args) -> None:
     rows = preference(args)
     if not len(rows):
@@ -81,6 +103,8 @@ def main(args: Args) -> None:
     print(f"  frames where toward scores higher: {np.mean(gap > 0):.2f}")
     print(f"toward the goal, actor:    {rows[:, 2].mean():+.1f} mm/s")
     print(f"toward the goal, operator: {rows[:, 3].mean():+.1f} mm/s")
+    explained = explained_by_state(args)
+    print(f"commands' variance explained by a linear fit from the state: {explained:.2f}")
 
 
 if __name__ == "__main__":

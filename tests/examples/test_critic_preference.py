@@ -34,3 +34,9 @@ def test_rows_are_scores_of_the_held_out_approach(tiny_model):
     small = example.preference(replace(args, speed=1e-9))
     np.testing.assert_allclose(small[:, 0], 0.0, atol=1e-4)
     np.testing.assert_allclose(small[:, 1:], rows[:, 1:])
+
+
+def test_the_state_explains_a_share_of_the_commands(tiny_model):
+    example = _example()
+    share = example.explained_by_state(example.Args("peg_insert", tiny_model))
+    assert np.isfinite(share) and share <= 1.0
