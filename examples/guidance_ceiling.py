@@ -42,6 +42,7 @@ class Args:
     window: float = 0.10  # m above the goal where the correction starts
     floor: float = -0.03  # m, where it stops: 3 cm into the hole, where a peg jams
     fixed_g: float | None = None  # a constant intensity instead of the critic's
+    tau_g: float | None = None  # the intensity's threshold on Q~; None: the calibrated one
 
 
 class GoalSeekingActor:
@@ -101,7 +102,7 @@ def trial(job: tuple[Args, str, float, float, int]) -> tuple[str, str, float, fl
         return name, episode.outcome.cause, episode.outcome.time, float("nan")
     model = NumpyModel.load(args.model)
     actor = GoalSeekingActor(model, args.task, gain, args.cap, args.window, args.floor)
-    guidance = GuidanceConfig(K_max=k_max, fixed_g=args.fixed_g)
+    guidance = GuidanceConfig(K_max=k_max, fixed_g=args.fixed_g, tau_g=args.tau_g)
     episode = run_episode(args.task, "ours", skill, args.seed + i, model=actor, guidance=guidance)
     f, names = episode.frames, get_task(args.task).feature_names()
     near = [
@@ -120,6 +121,8 @@ def main(args: Args) -> None:
     with Pool(2) as pool:
         results = pool.map(trial, jobs, chunksize=1)
     intensity = "critic's" if args.fixed_g is None else f"fixed at {args.fixed_g:g}"
+    if args.fixed_g is None and args.tau_g is not None:
+        intensity += f", threshold {args.tau_g:g}"
     print(f"{args.task}, {args.trials} validation trials from seed {args.seed}, g {intensity}")
     # Paired: the mean time difference to factr over the trials both completed, which a
     # mean over successes mixes with which trials succeeded.
