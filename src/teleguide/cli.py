@@ -115,12 +115,12 @@ def collect(
     out: Path = Path("runs/collect"),
     workers: int = 1,
     model: Path | None = None,
-    perturb_std: float = 0.0,
-    perturb_hz: float = 1.0,
+    explore_std: float = 0.0,
+    explore_hz: float = 1.0,
 ) -> None:
     """Collect episodes with simulated operators into a LeRobot v3 dataset at ``out``
-    (resumed when it exists), and write its summary.json. ``perturb_std`` (Nm) adds a
-    random exploration torque on the leaders, low-passed at ``perturb_hz``, which the
+    (resumed when it exists), and write its summary.json. ``explore_std`` (Nm) adds a
+    random exploration torque on the leaders, low-passed at ``explore_hz``, which the
     operator feels and corrects."""
     from teleguide.sim.collect import CollectConfig
     from teleguide.sim.collect import collect as run
@@ -136,8 +136,8 @@ def collect(
                 out,
                 workers,
                 model,
-                perturb_std,
-                perturb_hz,
+                explore_std,
+                explore_hz,
             )
         )
     except (KeyError, ValueError) as error:  # a bad setting, or a folder it cannot resume

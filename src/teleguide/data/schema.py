@@ -181,4 +181,6 @@ def episode_record(episode: Episode, operators: str) -> dict:
         "seed": int(episode.seed),
         "detail": summary["detail"],
         "operator": json.dumps(asdict(episode.operator), sort_keys=True),
+        "exploration_std": float(summary["exploration_std"]),
+        "exploration_hz": float(summary["exploration_hz"]),
     }

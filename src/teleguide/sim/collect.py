@@ -25,7 +25,7 @@ from teleguide.data.writer import DatasetWriter
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import ASSIST_METHODS, METHODS, Episode, run_episode
 from teleguide.sim.tasks import TASKS, get_task
-from teleguide.teleop.methods import PerturbationConfig
+from teleguide.teleop.methods import ExplorationConfig
 from teleguide.teleop.session import SessionConfig
 
 SKILL_CHOICES = ("expert", "intermediate", "novice", "mixed")
@@ -43,14 +43,14 @@ class CollectConfig:
     out: Path = Path("runs/collect")
     workers: int = 1
     model: Path | None = None  # checkpoint for the assisted methods (ours, ablations)
-    # Nm, exploration torque on the leaders (PerturbationConfig); 0 collects without.
-    perturb_std: float = 0.0
-    perturb_hz: float = 1.0  # its low-pass cut-off
+    # Nm, exploration torque on the leaders (ExplorationConfig); 0 collects without.
+    explore_std: float = 0.0
+    explore_hz: float = 1.0  # its low-pass cut-off
 
     @property
-    def perturbation(self) -> PerturbationConfig:
+    def exploration(self) -> ExplorationConfig:
         """The exploration torque this collection adds."""
-        return PerturbationConfig(std=self.perturb_std, cutoff_hz=self.perturb_hz)
+        return ExplorationConfig(std=self.explore_std, cutoff_hz=self.explore_hz)
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -61,15 +61,15 @@ class CollectConfig:
             raise KeyError(f"unknown operators {self.operators!r}; expected {SKILL_CHOICES}")
         if self.episodes < 1 or self.workers < 1:
             raise ValueError("episodes and workers must be >= 1")
-        _ = self.perturbation  # its checks
+        ExplorationConfig(std=self.explore_std, cutoff_hz=self.explore_hz)  # raises if bad
 
 
 def _run(
-    args: tuple[str, str, str, int, Path | None, PerturbationConfig],
+    args: tuple[str, str, str, int, Path | None, ExplorationConfig],
 ) -> tuple[dict[str, np.ndarray], dict]:
-    task, method, operators, seed, model, perturbation = args
+    task, method, operators, seed, model, exploration = args
     episode: Episode = run_episode(
-        task, method, operators, seed, model=model, perturbation=perturbation
+        task, method, operators, seed, model=model, exploration=exploration
     )
     return episode_frames(episode), episode_record(episode, operators)
 
@@ -87,8 +87,9 @@ def summarize(summaries: list[dict]) -> dict:
     }
 
 
-def _check_made_by(out: Path, episodes: list[dict], made_by: dict[str, str]) -> None:
-    """Refuse to add to episodes made by other simulation code or another model."""
+def _check_made_by(out: Path, episodes: list[dict], made_by: dict[str, object]) -> None:
+    """Refuse to add to episodes made by other simulation code, another model or another
+    exploration setting."""
     for key, now in made_by.items():
         before = {str(e.get(key, "unrecorded")) for e in episodes}
         if before - {str(now)}:
@@ -106,16 +107,12 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     fps = round(1.0 / SessionConfig().policy_dt)
     assisted = config.method in ASSIST_METHODS
     writer = DatasetWriter(out, fps, features(task.feature_names(), assisted=assisted))
-    made_by = {
-        "code": code_fingerprint(),
-        "model": model_fingerprint(config.model),
-        "perturbation_std": config.perturb_std,
-        "perturbation_hz": config.perturb_hz,
-    }
-    _check_made_by(out, writer.episodes, made_by)
+    made_by = {"code": code_fingerprint(), "model": model_fingerprint(config.model)}
+    # Episodes record their exploration themselves; a folder keeps one setting.
+    _check_made_by(out, writer.episodes, {**made_by, **config.exploration.record()})
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
     jobs = [
-        (*key, config.model, config.perturbation)
+        (*key, config.model, config.exploration)
         for i in range(config.episodes)
         if (key := (config.task, config.method, config.operators, config.seed + i)) not in done
     ]

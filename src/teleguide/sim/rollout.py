@@ -35,9 +35,9 @@ from teleguide.sim.tasks.base import DOWN_Y, Task
 from teleguide.teleop.intent import IntentTeleoperator, VRConfig
 from teleguide.teleop.methods import (
     Blend,
+    ExplorationConfig,
+    Exploring,
     Guided,
-    PerturbationConfig,
-    Perturbed,
     TeleopMethod,
 )
 from teleguide.teleop.session import Session, SessionConfig
@@ -75,7 +75,7 @@ class Episode:
     # Integral of |tau_hand|^2 over the episode (Nm^2 s), a workload proxy; NaN for the
     # methods without a leader (nothing is held).
     operator_effort: float = float("nan")
-    perturbation_std: float = 0.0  # Nm, exploration torque on the leaders (0: none)
+    exploration: ExplorationConfig = ExplorationConfig()  # torque on the leaders, if any
 
     def summary(self) -> dict:
         """JSON-ready identity and outcome."""
@@ -99,7 +99,7 @@ class Episode:
             ),
             "detail": self.outcome.detail,
             "operator": asdict(self.operator),
-            "perturbation_std": self.perturbation_std,
+            **self.exploration.record(),
         }
 
 
@@ -118,7 +118,7 @@ def _platform(task: Task, scene: SceneConfig) -> SimPlatform:
 def episode_rngs(seed: int) -> dict[str, np.random.Generator]:
     """Independent streams for each random part of an episode, from one seed."""
     # Appending a name keeps the earlier streams: a child depends only on its index.
-    names = ("init", "operator", "left", "right", "device", "perturb")
+    names = ("init", "operator", "left", "right", "device", "explore")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: np.random.default_rng(c) for n, c in zip(names, children, strict=True)}
 
@@ -133,15 +133,15 @@ def run_episode(
     vr: VRConfig = VRConfig(),
     model: Path | str | NumpyModel | None = None,
     guidance: GuidanceConfig = GuidanceConfig(),
-    perturbation: PerturbationConfig = PerturbationConfig(),
+    exploration: ExplorationConfig = ExplorationConfig(),
 ) -> Episode:
     """Run one episode to success, failure or time-out; assisted methods use ``model``, a
     checkpoint directory or a loaded model (no model: they render no guidance). A
-    ``perturbation`` with ``std > 0`` adds exploration torque on the leaders (for data
+    ``exploration`` with ``std > 0`` adds exploration torque on the leaders (for data
     collection; the methods under evaluation run without it)."""
     if method not in METHODS:
         raise KeyError(f"unknown method {method!r}; expected one of {METHODS}")
-    if perturbation.std > 0 and method in INTENT_METHODS:
+    if exploration.std > 0 and method in INTENT_METHODS:
         raise ValueError(f"{method!r} has no leader arm to perturb")
     task = get_task(task_name, scene)
     platform = _platform(task, scene)
@@ -155,9 +155,9 @@ def run_episode(
     loaded = _load_model(model, task) if method in ASSIST_METHODS else None
     session = _session(platform, method, vr, rngs["device"], loaded, guidance)
     guided = session.method if isinstance(session.method, Guided) else None
-    if perturbation.std > 0:
-        config = replace(perturbation, servo_dt=platform.dt)
-        session.method = Perturbed(session.method, config, rngs["perturb"])
+    if exploration.std > 0:
+        config = replace(exploration, servo_dt=platform.dt)
+        session.method = Exploring(session.method, config, rngs["explore"])
     assist_log: dict[str, list] = {k: [] for k in ASSIST_FEATURES}
     kin = ArmKinematics(scene.follower)
     progress: dict[str, int] = {}
@@ -239,7 +239,7 @@ def run_episode(
         outcome,
         frames,
         hand_effort,
-        perturbation.std,
+        exploration,
     )
 
 

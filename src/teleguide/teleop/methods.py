@@ -185,13 +185,13 @@ class Blend(Guided):
 
 
 @dataclass(frozen=True)
-class PerturbationConfig:
+class ExplorationConfig:
     """Exploration torque on the leaders while collecting data, in the spirit of DART's
     noise injection (Laskey et al., 2017): a smooth random torque on every leader joint
-    that the operator feels and corrects. A human's command is close to a function of
-    the state, so without it a dataset says little about what another action would have
-    done there; with it, similar states are seen under different actions, and their
-    outcomes follow from the physics."""
+    that the operator feels and corrects. A human's command is close to a function of the
+    state; pushed off their aim, operators show the data how they correct, and the push's
+    consequences come from the physics. (Not the learner's ``perturb_std``, which samples
+    actions for the conservative term.)"""
 
     std: float = 0.0  # Nm per joint, stationary standard deviation (0: none)
     # First-order low-pass of white noise, Hz: slow enough to move the tool (the
@@ -204,12 +204,22 @@ class PerturbationConfig:
         if self.std < 0 or self.cutoff_hz <= 0 or self.limit <= 0 or self.servo_dt <= 0:
             raise ValueError("need std >= 0 and cutoff_hz, limit, servo_dt > 0")
 
+    def record(self) -> dict[str, float]:
+        """The setting as episode metadata (the cut-off reads 0 when there is no torque,
+        so that it cannot tell two unexplored collections apart)."""
+        return {
+            "exploration_std": float(self.std),
+            "exploration_hz": float(self.cutoff_hz) if self.std > 0 else 0.0,
+        }
 
-class Perturbed(TeleopMethod):
-    """A base method plus :class:`PerturbationConfig`'s exploration torque. It starts at
+
+class Exploring(TeleopMethod):
+    """A base method plus :class:`ExplorationConfig`'s exploration torque. It starts at
     zero, so the leader does not jump; the base method's command adjustment is kept."""
 
-    def __init__(self, base: TeleopMethod, config: PerturbationConfig, rng) -> None:
+    def __init__(
+        self, base: TeleopMethod, config: ExplorationConfig, rng: np.random.Generator
+    ) -> None:
         self.base, self.config, self.rng = base, config, rng
         self.name = base.name
         self._a = 1.0 - np.exp(-2 * np.pi * config.cutoff_hz * config.servo_dt)

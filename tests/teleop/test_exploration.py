@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 
 from teleguide.data.lerobot import DatasetError
+from teleguide.data.reader import load_dataset
 from teleguide.sim.collect import CollectConfig, collect
-from teleguide.sim.rollout import run_episode
+from teleguide.sim.rollout import episode_rngs, run_episode
 from teleguide.teleop.interfaces import SIDES
-from teleguide.teleop.methods import PerturbationConfig, Perturbed, TeleopMethod
+from teleguide.teleop.methods import ExplorationConfig, Exploring, TeleopMethod
 
 
 class _Constant(TeleopMethod):
@@ -24,8 +25,8 @@ class _Constant(TeleopMethod):
         command["adjusted"] = True
 
 
-def _run(config: PerturbationConfig, ticks: int, seed: int = 0) -> np.ndarray:
-    method = Perturbed(_Constant(), config, np.random.default_rng(seed))
+def _run(config: ExplorationConfig, ticks: int, seed: int = 0) -> np.ndarray:
+    method = Exploring(_Constant(), config, np.random.default_rng(seed))
     out = {f"{s}_joint.effort": np.zeros(7) for s in SIDES}
     torques = np.empty((ticks, len(SIDES), 7))
     for k in range(ticks):
@@ -36,7 +37,7 @@ def _run(config: PerturbationConfig, ticks: int, seed: int = 0) -> np.ndarray:
 
 @pytest.mark.parametrize("std, cutoff_hz", [(0.1, 1.0), (0.05, 0.5)])
 def test_exploration_torque_has_the_stated_spread_and_starts_small(std, cutoff_hz):
-    config = PerturbationConfig(std=std, cutoff_hz=cutoff_hz)
+    config = ExplorationConfig(std=std, cutoff_hz=cutoff_hz)
     torques = _run(config, 60_000)  # 120 s at the servo rate
     assert np.abs(torques[0]).max() < 0.5 * std  # no jump to full spread when it starts
     settled = torques[5_000:]
@@ -48,44 +49,56 @@ def test_exploration_torque_has_the_stated_spread_and_starts_small(std, cutoff_h
 
 
 def test_exploration_torque_follows_its_seed_and_keeps_the_base_method():
-    config = PerturbationConfig(std=0.1)
+    config = ExplorationConfig(std=0.1)
     np.testing.assert_array_equal(_run(config, 200, seed=3), _run(config, 200, seed=3))
     assert not np.array_equal(_run(config, 200, seed=3), _run(config, 200, seed=4))
-    method = Perturbed(_Constant(), config, np.random.default_rng(0))
+    method = Exploring(_Constant(), config, np.random.default_rng(0))
     command: dict = {}
     method.adjust_command(command)
     assert command == {"adjusted": True} and method.name == "constant"
 
 
 @pytest.mark.parametrize("kwargs", [{"std": -0.1}, {"cutoff_hz": 0.0}, {"limit": 0.0}])
-def test_bad_perturbation_settings_are_rejected(kwargs):
+def test_bad_exploration_settings_are_rejected(kwargs):
     with pytest.raises(ValueError):
-        PerturbationConfig(**kwargs)
+        ExplorationConfig(**kwargs)
 
 
-def test_a_perturbed_episode_differs_records_its_torque_and_keeps_the_operator():
+def test_an_explored_episode_differs_records_its_torque_and_keeps_the_operator():
     plain = run_episode("peg_insert", "factr", "intermediate", 7)
     pushed = run_episode(
-        "peg_insert", "factr", "intermediate", 7, perturbation=PerturbationConfig(std=0.1)
+        "peg_insert", "factr", "intermediate", 7, exploration=ExplorationConfig(std=0.1)
     )
     assert plain.operator == pushed.operator  # the same hand, the same scene
-    assert plain.summary()["perturbation_std"] == 0.0
-    assert pushed.summary()["perturbation_std"] == 0.1
+    assert plain.summary()["exploration_std"] == plain.summary()["exploration_hz"] == 0.0
+    assert (pushed.summary()["exploration_std"], pushed.summary()["exploration_hz"]) == (0.1, 1.0)
     n = min(len(plain.frames["timestamp"]), len(pushed.frames["timestamp"]))
     key = "leader_torque.left_joint.effort"
     assert not np.allclose(plain.frames[key][:n], pushed.frames[key][:n])
     with pytest.raises(ValueError, match="no leader"):
-        run_episode("peg_insert", "vr", "intermediate", 7, perturbation=PerturbationConfig(0.1))
+        run_episode("peg_insert", "vr", "intermediate", 7, exploration=ExplorationConfig(0.1))
 
 
-def test_a_collection_keeps_one_perturbation_level(tmp_path):
-    collect(CollectConfig("peg_insert", episodes=1, seed=20, out=tmp_path, perturb_std=0.1), False)
-    with pytest.raises(DatasetError, match="perturbation_std"):
+def test_a_collection_keeps_one_exploration_level(tmp_path):
+    collect(CollectConfig("peg_insert", episodes=1, seed=20, out=tmp_path, explore_std=0.1), False)
+    with pytest.raises(DatasetError, match="exploration_std"):
         collect(CollectConfig("peg_insert", episodes=2, seed=20, out=tmp_path), False)
-    with pytest.raises(DatasetError, match="perturbation_hz"):
+    with pytest.raises(DatasetError, match="exploration_hz"):
         again = CollectConfig(
-            "peg_insert", episodes=2, seed=20, out=tmp_path, perturb_std=0.1, perturb_hz=5.0
+            "peg_insert", episodes=2, seed=20, out=tmp_path, explore_std=0.1, explore_hz=5.0
         )
         collect(again, False)
+    same = CollectConfig("peg_insert", episodes=2, seed=20, out=tmp_path, explore_std=0.1)
+    assert collect(same, False)["episodes"] == 2  # the same setting resumes
+    assert {e["exploration_std"] for e in load_dataset(tmp_path).episodes} == {0.1}
     with pytest.raises(ValueError):
-        CollectConfig("peg_insert", perturb_std=-1.0)
+        CollectConfig("peg_insert", explore_std=-1.0)
+
+
+def test_the_exploration_stream_leaves_the_earlier_ones_unchanged():
+    # Episodes collected before the exploration stream existed must replay the same.
+    before = np.random.SeedSequence(1234).spawn(5)
+    for (name, rng), old in zip(episode_rngs(1234).items(), before, strict=False):
+        assert name != "explore"
+        np.testing.assert_array_equal(rng.random(4), np.random.default_rng(old).random(4))
+    assert list(episode_rngs(1234))[-1] == "explore"
