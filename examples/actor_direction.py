@@ -19,7 +19,7 @@ import tyro
 
 from teleguide.data.schema import action_slices
 from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.approach import goal_error, lateral_jacobians
+from teleguide.sim.approach import MIN_OFFSET, goal_error, lateral_jacobians, lateral_velocity
 from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
@@ -27,6 +27,8 @@ from teleguide.sim.tasks import get_task
 
 @dataclass(frozen=True)
 class Args:
+    """Which model to measure, on how many validation trials."""
+
     task: str  # peg_insert or cup_handover
     model: Path  # checkpoint directory
     # 40, not fewer: one trial's operator carries its own bias through the whole approach,
@@ -35,14 +37,9 @@ class Args:
     seed: int = 70_000  # validation operators, never the held-out ones
 
 
-def _toward(velocity: dict[str, np.ndarray], moving, unit: np.ndarray) -> float:
-    """mm/s of the held part's lateral velocity along ``unit`` (each arm's joint velocity
-    through its tool Jacobian, signed by whether it carries the part or the goal)."""
-    v = sum(sign * jacobian @ velocity[side] for sign, jacobian, side in moving)
-    return 1000 * float(v @ unit)
-
-
 def trial(job: tuple[Args, int]) -> tuple[str, list[tuple[float, float]]]:
+    """One guided validation trial: its skill, and (actor, operator) speeds toward the
+    goal in mm/s for each frame of the final approach."""
     args, i = job
     kin = ArmKinematics(SceneConfig().follower)
     names = get_task(args.task).feature_names()
@@ -53,14 +50,16 @@ def trial(job: tuple[Args, int]) -> tuple[str, list[tuple[float, float]]]:
     rows = []
     for t in range(5, len(f["timestamp"])):
         err = goal_error(args.task, f["environment_state"][t], names)
-        if err is None or np.linalg.norm(err[:2]) < 0.0015:
+        if err is None or np.linalg.norm(err[:2]) < MIN_OFFSET:
             continue
         unit = err[:2] / np.linalg.norm(err[:2])
         joints = {s: f[f"follower.{s}_joint.pos"][t] for s in command}
         moving = lateral_jacobians(args.task, kin, joints)
         actor = {s: suggested[s][t] for s in suggested}
         operator = {s: command[s][t - 5 : t].mean(0) for s in command}
-        rows.append(tuple(_toward(v, moving, unit) for v in (actor, operator)))
+        rows.append(
+            tuple(1000 * float(lateral_velocity(moving, v) @ unit) for v in (actor, operator))
+        )
     return skill, rows
 
 
@@ -77,6 +76,7 @@ def pooled_mean_and_error(per_trial: list[np.ndarray], resamples: int = 1000) ->
 
 
 def main(args: Args) -> None:
+    """Run the trials and print both speeds, each with its standard error."""
     with Pool(2) as pool:
         results = pool.map(trial, [(args, i) for i in range(args.trials)])
     per_trial = [np.array(trial_rows).reshape(-1, 2) for _, trial_rows in results]

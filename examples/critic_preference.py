@@ -21,16 +21,25 @@ import numpy as np
 import tyro
 
 from teleguide.data.reader import load_dataset
-from teleguide.data.schema import ACTION, ENVIRONMENT, STATE, action_slices, state_names
+from teleguide.data.schema import ACTION, ENVIRONMENT, STATE, action_slices
 from teleguide.learn.export import NumpyModel
 from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.approach import goal_error, lateral_jacobians
+from teleguide.sim.approach import (
+    MIN_OFFSET,
+    follower_joints,
+    goal_error,
+    joints_for,
+    lateral_jacobians,
+    lateral_velocity,
+)
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
 
 
 @dataclass(frozen=True)
 class Args:
+    """Which model to probe, and how hard to push."""
+
     task: str  # peg_insert or cup_handover
     model: Path  # checkpoint directory; its config names its dataset and held-out split
     speed: float = 0.01  # m/s of lateral tool velocity added toward and away from the goal
@@ -44,27 +53,24 @@ def preference(args: Args) -> np.ndarray:
     model = NumpyModel.load(args.model)
     kin = ArmKinematics(SceneConfig().follower)
     features = get_task(args.task).feature_names()
-    names = state_names()
-    joints = {s: [names.index(f"{s}_joint{j}.pos") for j in range(1, 8)] for s in action_slices()}
     rows = []
     for e in info["heldout_episodes"]:
         f = dataset.episode(e)
         for s_t, env, a in zip(f[STATE], f[ENVIRONMENT], f[ACTION], strict=True):
             err = goal_error(args.task, env, features)
-            if err is None or np.linalg.norm(err[:2]) < 0.0015:
+            if err is None or np.linalg.norm(err[:2]) < MIN_OFFSET:
                 continue
             unit = err[:2] / np.linalg.norm(err[:2])
-            moving = lateral_jacobians(args.task, kin, {s: s_t[j] for s, j in joints.items()})
+            moving = lateral_jacobians(args.task, kin, follower_joints(s_t))
             push = np.zeros_like(a)
-            for sign, jacobian, side in moving:
-                step = np.linalg.pinv(jacobian) @ (unit * args.speed / len(moving))
-                push[action_slices()[side]] = sign * step
+            for side, step in joints_for(moving, unit * args.speed).items():
+                push[action_slices()[side]] = step
             s = np.repeat(np.concatenate([s_t, env])[None], 3, axis=0)
             q, _, pi = model.evaluate(s, np.stack([a, a + push, a - push]), failure=False)
 
             def toward(action: np.ndarray, moving=moving, unit=unit) -> float:
-                v = sum(sg * jac @ action[action_slices()[sd]] for sg, jac, sd in moving)
-                return 1000 * float(v @ unit)
+                per_arm = {side: action[joints] for side, joints in action_slices().items()}
+                return 1000 * float(lateral_velocity(moving, per_arm) @ unit)
 
             rows.append((q[1] - q[2], q[0], toward(pi[0]), toward(a)))
     return np.array(rows).reshape(-1, 4)
@@ -92,6 +98,7 @@ def explained_by_state(args: Args) -> float:
 
 
 def main(args: Args) -> None:
+    """Print the critic's preference, the actor's and operator's speeds, and the share."""
     rows = preference(args)
     if not len(rows):
         print("no held-out frames in the approach window")

@@ -24,7 +24,7 @@ from teleguide.assist.guidance import GuidanceConfig
 from teleguide.data.schema import action_slices, state_names
 from teleguide.learn.export import NumpyModel
 from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.approach import goal_error, lateral_jacobians
+from teleguide.sim.approach import follower_joints, goal_error, joints_for, lateral_jacobians
 from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
@@ -32,6 +32,8 @@ from teleguide.sim.tasks import get_task
 
 @dataclass(frozen=True)
 class Args:
+    """Which critic, which gains, and the goal-seeking actor's correction."""
+
     task: str  # peg_insert or cup_handover
     model: Path  # checkpoint directory: its critic sets the intensity
     trials: int = 40
@@ -64,11 +66,7 @@ class GoalSeekingActor:
         self.calibration = model.calibration
         self.obs_dim, self.act_dim = model.obs_dim, model.act_dim
         self.kin = ArmKinematics(SceneConfig().follower)
-        names = state_names()
-        self._n_state = len(names)
-        self._joints = {
-            s: [names.index(f"{s}_joint{j}.pos") for j in range(1, 8)] for s in action_slices()
-        }
+        self._n_state = len(state_names())
         self._features = get_task(task).feature_names()
 
     def correction(self, s: np.ndarray) -> np.ndarray:
@@ -79,10 +77,9 @@ class GoalSeekingActor:
             return out
         v = self.gain * err[:2]
         v *= min(1.0, self.cap / max(float(np.linalg.norm(v)), 1e-12))
-        joints = {side: s[index] for side, index in self._joints.items()}
-        moving = lateral_jacobians(self.task, self.kin, joints)
-        for sign, jacobian, side in moving:
-            out[action_slices()[side]] += sign * np.linalg.pinv(jacobian) @ (v / len(moving))
+        moving = lateral_jacobians(self.task, self.kin, follower_joints(s[: self._n_state]))
+        for side, step in joints_for(moving, v).items():
+            out[action_slices()[side]] += step
         return out
 
     def evaluate(self, s: np.ndarray, a: np.ndarray, failure: bool = True):
@@ -114,6 +111,7 @@ def trial(job: tuple[Args, str, float, float, int]) -> tuple[str, str, float, fl
 
 
 def main(args: Args) -> None:
+    """Run factr and each configuration on the same trials and print the table."""
     configs = [("factr", 0.0, 0.0)]
     for k in args.k_max:
         configs += [(f"K_max {k:g}, gain {g:g}", k, g) for g in (0.0, args.gain)]

@@ -11,7 +11,7 @@ import pytest
 from teleguide.data.schema import action_slices, episode_frames
 from teleguide.learn.export import NumpyModel
 from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.approach import goal_error, lateral_jacobians
+from teleguide.sim.approach import follower_joints, goal_error, lateral_jacobians, lateral_velocity
 from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
@@ -51,9 +51,8 @@ def test_the_correction_closes_on_the_goal_at_the_stated_speed(
     kin = ArmKinematics(SceneConfig().follower)
     for s, err in approach_frames[:: max(1, len(approach_frames) // 10)]:
         da = actor.correction(s)
-        joints = {side: s[actor._joints[side]] for side in action_slices()}
-        moving = lateral_jacobians("peg_insert", kin, joints)
-        v = sum(sign * jacobian @ da[action_slices()[side]] for sign, jacobian, side in moving)
+        moving = lateral_jacobians("peg_insert", kin, follower_joints(s))
+        v = lateral_velocity(moving, {side: da[j] for side, j in action_slices().items()})
         wanted = gain * err[:2] * min(1.0, cap / (gain * np.linalg.norm(err[:2])))
         np.testing.assert_allclose(v, wanted, atol=1e-6)
 

@@ -3,8 +3,16 @@
 import numpy as np
 import pytest
 
+from teleguide.data.schema import state_names
+from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.approach import goal_error, lateral_jacobians
+from teleguide.sim.approach import (
+    follower_joints,
+    goal_error,
+    joints_for,
+    lateral_jacobians,
+    lateral_velocity,
+)
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
 from teleguide.sim.tasks.peg_insert import SOCKET_H
@@ -46,3 +54,25 @@ def test_the_socket_hand_moves_the_goal_the_other_way():
     moving = lateral_jacobians("peg_insert", kin, {"left": q, "right": q})
     assert [(sign, side) for sign, _, side in moving] == [(1, "right"), (-1, "left")]
     assert all(jacobian.shape == (2, 7) for _, jacobian, _ in moving)
+
+
+@pytest.mark.parametrize("task", ["peg_insert", "cup_handover"])
+def test_joint_velocities_for_a_lateral_motion_give_that_motion_back(task):
+    kin = ArmKinematics(SceneConfig().follower)
+    q = np.asarray(XARM7_HOME, dtype=float)
+    moving = lateral_jacobians(task, kin, {"left": q, "right": q + 0.05})
+    wanted = np.array([0.012, -0.007])
+    joints = joints_for(moving, wanted)
+    assert set(joints) == {side for _, _, side in moving}
+    np.testing.assert_allclose(lateral_velocity(moving, joints), wanted, atol=1e-9)
+    # Only one arm's share: half the motion when two arms carry it.
+    one = {side: (v if side == "right" else np.zeros(7)) for side, v in joints.items()}
+    np.testing.assert_allclose(lateral_velocity(moving, one), wanted / len(moving), atol=1e-9)
+
+
+def test_follower_joints_are_read_by_name():
+    names = state_names()
+    state = np.arange(len(names), dtype=float)
+    joints = follower_joints(state)
+    assert names[int(joints["right"][0])] == "right_joint1.pos"
+    assert names[int(joints["left"][6])] == "left_joint7.pos"

@@ -11,6 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from teleguide.data.schema import state_names
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks.peg_insert import SOCKET_H
@@ -26,6 +27,8 @@ WINDOW = 0.07  # m above the goal where the approach counts as final
 # approaching it; a negative value follows the part into the hole.
 FLOOR = 0.002
 REACH = 0.04  # m, largest lateral offset that still counts as approaching this goal
+# m: below this lateral offset the direction toward the goal is mostly sensing noise.
+MIN_OFFSET = 0.0015
 
 
 def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -62,9 +65,33 @@ def goal_error(
     return err if lifted and near else None
 
 
-def lateral_jacobians(
-    task: str, kin: ArmKinematics, joint_pos: dict[str, np.ndarray]
-) -> list[tuple[int, np.ndarray, str]]:
+Moving = list[tuple[int, np.ndarray, str]]  # (sign, horizontal tool Jacobian, side)
+
+_NAMES = state_names()
+_JOINTS = {
+    side: [_NAMES.index(f"{side}_joint{j}.pos") for j in range(1, 8)] for side in ("left", "right")
+}
+
+
+def follower_joints(state: np.ndarray) -> dict[str, np.ndarray]:
+    """Each follower's joint positions, read from an ``observation.state`` vector."""
+    return {side: state[index] for side, index in _JOINTS.items()}
+
+
+def lateral_jacobians(task: str, kin: ArmKinematics, joint_pos: dict[str, np.ndarray]) -> Moving:
     """(sign, horizontal tool Jacobian, side) of each arm that carries the part or its goal:
     the part's lateral velocity relative to its goal is the signed sum of ``J dq``."""
     return [(sign, kin.jacobian(joint_pos[side])[:2], side) for side, sign in CARRIERS[task]]
+
+
+def lateral_velocity(moving: Moving, joint_velocity: dict[str, np.ndarray]) -> np.ndarray:
+    """The part's horizontal velocity relative to its goal (m/s), from each arm's joint
+    velocities."""
+    return sum(sign * jacobian @ joint_velocity[side] for sign, jacobian, side in moving)
+
+
+def joints_for(moving: Moving, velocity: np.ndarray) -> dict[str, np.ndarray]:
+    """Joint velocities that move the part at the horizontal ``velocity`` (m/s) relative
+    to its goal, shared equally by the arms that carry it or the goal."""
+    share = np.asarray(velocity, dtype=float) / len(moving)
+    return {side: sign * np.linalg.pinv(jacobian) @ share for sign, jacobian, side in moving}
