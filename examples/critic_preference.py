@@ -111,7 +111,7 @@ def main(args: Args) -> None:
     print(f"toward the goal, actor:    {rows[:, 2].mean():+.1f} mm/s")
     print(f"toward the goal, operator: {rows[:, 3].mean():+.1f} mm/s")
     explained = explained_by_state(args)
-    print(f"commands' variance explained by a linear fit from the state: {explained:.2f}")
+    print(f"variance of a joint command explained by the state (mean): {explained:.2f}")
 
 
 if __name__ == "__main__":
