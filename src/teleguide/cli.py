@@ -128,16 +128,16 @@ def collect(
     try:
         summary = run(
             CollectConfig(
-                task,
-                method,
-                episodes,
-                operators,
-                seed,
-                out,
-                workers,
-                model,
-                explore_std,
-                explore_hz,
+                task=task,
+                method=method,
+                episodes=episodes,
+                operators=operators,
+                seed=seed,
+                out=out,
+                workers=workers,
+                model=model,
+                explore_std=explore_std,
+                explore_hz=explore_hz,
             )
         )
     except (KeyError, ValueError) as error:  # a bad setting, or a folder it cannot resume

@@ -1,29 +1,16 @@
 """The critic-preference example scores pushes toward and away from the goal on the
 checkpoint's own held-out frames."""
 
-import importlib.util
 import json
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
 from teleguide.learn.export import NumpyModel
 
-EXAMPLE = Path(__file__).parents[2] / "examples" / "critic_preference.py"
 
-
-def _example():
-    spec = importlib.util.spec_from_file_location("critic_preference", EXAMPLE)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_rows_are_scores_of_the_held_out_approach(tiny_model):
-    example = _example()
+def test_rows_are_scores_of_the_held_out_approach(load_example, tiny_model):
+    example = load_example("critic_preference")
     args = example.Args("peg_insert", tiny_model)
     rows = example.preference(args)
     held = json.loads((tiny_model / "config.json").read_text())["dataset"]["heldout_episodes"]
@@ -36,7 +23,7 @@ def test_rows_are_scores_of_the_held_out_approach(tiny_model):
     np.testing.assert_allclose(small[:, 1:], rows[:, 1:])
 
 
-def test_the_state_explains_a_share_of_the_commands(tiny_model):
-    example = _example()
+def test_the_state_explains_a_share_of_the_commands(load_example, tiny_model):
+    example = load_example("critic_preference")
     share = example.explained_by_state(example.Args("peg_insert", tiny_model))
     assert np.isfinite(share) and share <= 1.0

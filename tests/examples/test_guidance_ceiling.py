@@ -1,10 +1,6 @@
 """The goal-seeking actor of the ceiling example moves the part toward its goal, at the
 speed it states, and a trial runs end to end."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -15,16 +11,6 @@ from teleguide.sim.approach import follower_joints, goal_error, lateral_jacobian
 from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
-
-EXAMPLE = Path(__file__).parents[2] / "examples" / "guidance_ceiling.py"
-
-
-def _example():
-    spec = importlib.util.spec_from_file_location("guidance_ceiling", EXAMPLE)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="module")
@@ -44,9 +30,9 @@ def approach_frames():
 
 @pytest.mark.parametrize("gain, cap", [(6.0, 0.03), (50.0, 0.01)])
 def test_the_correction_closes_on_the_goal_at_the_stated_speed(
-    tiny_model, approach_frames, gain, cap
+    load_example, tiny_model, approach_frames, gain, cap
 ):
-    example = _example()
+    example = load_example("guidance_ceiling")
     actor = example.GoalSeekingActor(NumpyModel.load(tiny_model), "peg_insert", gain, cap, 0.10)
     kin = ArmKinematics(SceneConfig().follower)
     for s, err in approach_frames[:: max(1, len(approach_frames) // 10)]:
@@ -57,8 +43,10 @@ def test_the_correction_closes_on_the_goal_at_the_stated_speed(
         np.testing.assert_allclose(v, wanted, atol=1e-6)
 
 
-def test_without_gain_it_suggests_the_operators_own_command(tiny_model, approach_frames):
-    example = _example()
+def test_without_gain_it_suggests_the_operators_own_command(
+    load_example, tiny_model, approach_frames
+):
+    example = load_example("guidance_ceiling")
     actor = example.GoalSeekingActor(NumpyModel.load(tiny_model), "peg_insert", 0.0, 0.03, 0.1)
     s = np.stack([s for s, _ in approach_frames[:3]])
     a = np.random.default_rng(0).normal(size=(3, actor.act_dim))
@@ -67,8 +55,8 @@ def test_without_gain_it_suggests_the_operators_own_command(tiny_model, approach
     np.testing.assert_allclose(q, NumpyModel.load(tiny_model).score(s, a)[0])
 
 
-def test_a_ceiling_trial_runs(tiny_model):
-    example = _example()
+def test_a_ceiling_trial_runs(load_example, tiny_model):
+    example = load_example("guidance_ceiling")
     args = example.Args("peg_insert", tiny_model, trials=1)
     name, cause, time, g = example.trial((args, "ours", 15.0, 6.0, 0))
     assert name == "ours" and isinstance(cause, str) and time > 0
