@@ -202,7 +202,11 @@ class ExplorationConfig:
 
     def __post_init__(self) -> None:
         if self.std < 0 or self.cutoff_hz <= 0 or self.limit <= 0 or self.servo_dt <= 0:
-            raise ValueError("need std >= 0 and cutoff_hz, limit, servo_dt > 0")
+            raise ValueError(
+                f"exploration torque needs std >= 0 and cutoff_hz, limit, servo_dt > 0; got "
+                f"std {self.std}, cutoff_hz {self.cutoff_hz}, limit {self.limit}, "
+                f"servo_dt {self.servo_dt}"
+            )
 
     def record(self) -> dict[str, float]:
         """The setting as episode metadata (the cut-off reads 0 when there is no torque,
