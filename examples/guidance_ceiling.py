@@ -89,14 +89,15 @@ class GoalSeekingActor:
         return q, p, act
 
 
-def trial(job: tuple[Args, str, float, float, int]) -> tuple[str, str, float, float]:
-    """One validation trial: (configuration, cause, end time, mean intensity over the
-    final approach; NaN for factr or when it never got there)."""
+def trial(job: tuple[Args, str, float, float, int]) -> tuple[str, str, float, float, float]:
+    """One validation trial: (configuration, cause, end time, and over the final approach
+    the mean intensity and the mean of the largest joint's guidance torque in Nm; NaN for
+    factr or when it never got there)."""
     args, name, k_max, gain, i = job
     skill = "intermediate" if i % 2 == 0 else "novice"
     if name == "factr":
         episode = run_episode(args.task, "factr", skill, args.seed + i)
-        return name, episode.outcome.cause, episode.outcome.time, float("nan")
+        return name, episode.outcome.cause, episode.outcome.time, np.nan, np.nan
     model = NumpyModel.load(args.model)
     actor = GoalSeekingActor(model, args.task, gain, args.cap, args.window, args.floor)
     guidance = GuidanceConfig(K_max=k_max, fixed_g=args.fixed_g, tau_g=args.tau_g)
@@ -106,8 +107,11 @@ def trial(job: tuple[Args, str, float, float, int]) -> tuple[str, str, float, fl
         goal_error(args.task, e, names, args.window, args.floor) is not None
         for e in f["environment_state"]
     ]
-    g = f["assist.g"][np.array(near, dtype=bool)]
-    return name, episode.outcome.cause, episode.outcome.time, float(g.mean()) if len(g) else np.nan
+    near = np.array(near, dtype=bool)
+    if not near.any():
+        return name, episode.outcome.cause, episode.outcome.time, np.nan, np.nan
+    g, torque = f["assist.g"][near], np.abs(f["assist.tau_guide"][near]).max(axis=1)
+    return name, episode.outcome.cause, episode.outcome.time, float(g.mean()), float(torque.mean())
 
 
 def main(args: Args) -> None:
@@ -124,24 +128,30 @@ def main(args: Args) -> None:
     print(f"{args.task}, {args.trials} validation trials from seed {args.seed}, g {intensity}")
     # Paired: the mean time difference to factr over the trials both completed, which a
     # mean over successes mixes with which trials succeeded.
-    print("| configuration | success | mean time (s) | paired (s) | g in the approach | failures |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| configuration | success | mean time (s) | paired (s) | g in the approach "
+        "| peak torque there (Nm) | failures |"
+    )
+    print("|---|---|---|---|---|---|---|")
     done = {
         i: t
-        for (_, n, _, _, i), (_, c, t, _) in zip(jobs, results, strict=True)
+        for (_, n, _, _, i), (_, c, t, _, _) in zip(jobs, results, strict=True)
         if n == "factr" and c == "success"
     }
     for name, _, _ in configs:
-        rows = [(cause, t) for n, cause, t, _ in results if n == name]
+        rows = [(cause, t) for n, cause, t, _, _ in results if n == name]
         both = [t - done[i] for i, (c, t) in enumerate(rows) if c == "success" and i in done]
         paired = f"{np.mean(both):+.2f}" if both else "-"
-        g = [x for n, _, _, x in results if n == name and np.isfinite(x)]
+        g = [x for n, _, _, x, _ in results if n == name and np.isfinite(x)]
+        torque = [x for n, _, _, _, x in results if n == name and np.isfinite(x)]
         times = [t for cause, t in rows if cause == "success"]
         causes = sorted({c for c, _ in rows if c != "success"})
         failures = ", ".join(f"{c} {sum(r == c for r, _ in rows)}" for c in causes)
         mean = f"{np.mean(times):.2f}" if times else "-"
         g_mean = f"{np.mean(g):.2f}" if g else "-"
-        print(f"| {name} | {len(times)}/{len(rows)} | {mean} | {paired} | {g_mean} | {failures} |")
+        torque_mean = f"{np.mean(torque):.3f}" if torque else "-"
+        cells = [name, f"{len(times)}/{len(rows)}", mean, paired, g_mean, torque_mean, failures]
+        print("| " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

@@ -58,6 +58,7 @@ def test_without_gain_it_suggests_the_operators_own_command(
 def test_a_ceiling_trial_runs(load_example, tiny_model):
     example = load_example("guidance_ceiling")
     args = example.Args("peg_insert", tiny_model, trials=1)
-    name, cause, time, g = example.trial((args, "ours", 15.0, 6.0, 0))
+    name, cause, time, g, torque = example.trial((args, "ours", 15.0, 6.0, 0))
     assert name == "ours" and isinstance(cause, str) and time > 0
     assert np.isnan(g) or 0.0 <= g <= 1.0
+    assert np.isnan(torque) or 0.0 <= torque <= 0.8 + 1e-9  # GuidanceConfig.tau_max
