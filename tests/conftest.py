@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
+import sys
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -81,3 +84,20 @@ def tiny_model(collected, tmp_path_factory):
     config = tiny_learn_config(steps=30, save_every=30)
     train(collected, out, config, progress=False)
     return out
+
+
+EXAMPLES = Path(__file__).parents[1] / "examples"
+
+
+@pytest.fixture
+def load_example():
+    """A loader: ``load_example("actor_direction")`` is that script as a module."""
+
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # dataclasses look their module up there
+        spec.loader.exec_module(module)
+        return module
+
+    return load
