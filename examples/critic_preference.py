@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from teleguide.data.reader import load_dataset
+from teleguide.data.reader import Dataset, load_dataset
 from teleguide.data.schema import ACTION, ENVIRONMENT, STATE, action_slices
 from teleguide.learn.export import NumpyModel
 from teleguide.robot.kinematics import ArmKinematics
@@ -45,16 +45,20 @@ class Args:
     speed: float = 0.01  # m/s of lateral tool velocity added toward and away from the goal
 
 
-def preference(args: Args) -> np.ndarray:
+def split(args: Args) -> tuple[Dataset, list[int], list[int]]:
+    """The checkpoint's dataset, and its training and held-out episodes."""
+    info = json.loads((Path(args.model) / "config.json").read_text())["dataset"]
+    return load_dataset(info["root"]), info["train_episodes"], info["heldout_episodes"]
+
+
+def preference(args: Args, dataset: Dataset, heldout: list[int]) -> np.ndarray:
     """Rows of (Q toward - Q away, Q of the command, actor and operator toward the goal
     in mm/s), one per held-out frame in the final approach."""
-    info = json.loads((Path(args.model) / "config.json").read_text())["dataset"]
-    dataset = load_dataset(info["root"])
     model = NumpyModel.load(args.model)
     kin = ArmKinematics(SceneConfig().follower)
     features = get_task(args.task).feature_names()
     rows = []
-    for e in info["heldout_episodes"]:
+    for e in heldout:
         f = dataset.episode(e)
         for s_t, env, a in zip(f[STATE], f[ENVIRONMENT], f[ACTION], strict=True):
             err = goal_error(args.task, env, features)
@@ -76,20 +80,9 @@ def preference(args: Args) -> np.ndarray:
     return np.array(rows).reshape(-1, 4)
 
 
-def explained_by_state(args: Args) -> float:
-    """Share of the joint-velocity commands' variance that a linear fit from the state
-    explains on the held-out episodes (fitted on the training ones): near 1, each command
-    is close to a function of the state, and the data hold few other actions to rank."""
-    info = json.loads((Path(args.model) / "config.json").read_text())["dataset"]
-    dataset = load_dataset(info["root"])
-    joints = np.concatenate([np.arange(s.start, s.stop) for s in action_slices().values()])
-
-    def stack(episodes: list[int]) -> tuple[np.ndarray, np.ndarray]:
-        frames = [dataset.episode(e) for e in episodes]
-        x = np.concatenate([np.concatenate([f[STATE], f[ENVIRONMENT]], 1) for f in frames])
-        return x, np.concatenate([f[ACTION][:, joints] for f in frames])
-
-    (x, y), (x_held, y_held) = stack(info["train_episodes"]), stack(info["heldout_episodes"])
+def linear_share(x: np.ndarray, y: np.ndarray, x_held: np.ndarray, y_held: np.ndarray) -> float:
+    """Mean over the columns of ``y`` of the variance a ridge-regularised linear fit on
+    ``(x, y)`` explains on ``(x_held, y_held)`` (1: all of it; 0 or less: none)."""
     mean, std = x.mean(0), x.std(0) + 1e-6
     design = np.c_[(x - mean) / std, np.ones(len(x))]
     w = np.linalg.solve(design.T @ design + 1e-3 * np.eye(design.shape[1]), design.T @ y)
@@ -97,9 +90,24 @@ def explained_by_state(args: Args) -> float:
     return float(np.mean(1.0 - residual.var(0) / y_held.var(0)))
 
 
+def explained_by_state(dataset: Dataset, train: list[int], heldout: list[int]) -> float:
+    """Share of a joint-velocity command's variance that a linear fit from the state
+    explains on the held-out episodes (fitted on the training ones): near 1, each command
+    is close to a function of the state, and the data hold few other actions to rank."""
+    joints = np.concatenate([np.arange(s.start, s.stop) for s in action_slices().values()])
+
+    def stack(episodes: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        frames = [dataset.episode(e) for e in episodes]
+        x = np.concatenate([np.concatenate([f[STATE], f[ENVIRONMENT]], 1) for f in frames])
+        return x, np.concatenate([f[ACTION][:, joints] for f in frames])
+
+    return linear_share(*stack(train), *stack(heldout))
+
+
 def main(args: Args) -> None:
     """Print the critic's preference, the actor's and operator's speeds, and the share."""
-    rows = preference(args)
+    dataset, train, heldout = split(args)
+    rows = preference(args, dataset, heldout)
     if not len(rows):
         print("no held-out frames in the approach window")
         return
@@ -110,7 +118,7 @@ def main(args: Args) -> None:
     print(f"  frames where toward scores higher: {np.mean(gap > 0):.2f}")
     print(f"toward the goal, actor:    {rows[:, 2].mean():+.1f} mm/s")
     print(f"toward the goal, operator: {rows[:, 3].mean():+.1f} mm/s")
-    explained = explained_by_state(args)
+    explained = explained_by_state(dataset, train, heldout)
     print(f"variance of a joint command explained by the state (mean): {explained:.2f}")
 
 

@@ -61,7 +61,7 @@ class CollectConfig:
             raise KeyError(f"unknown operators {self.operators!r}; expected {SKILL_CHOICES}")
         if self.episodes < 1 or self.workers < 1:
             raise ValueError("episodes and workers must be >= 1")
-        ExplorationConfig(std=self.explore_std, cutoff_hz=self.explore_hz)  # raises if bad
+        _ = self.exploration  # building it checks its values
 
 
 def _run(

@@ -194,8 +194,7 @@ class ExplorationConfig:
     actions for the conservative term.)"""
 
     std: float = 0.0  # Nm per joint, stationary standard deviation (0: none)
-    # First-order low-pass of white noise, Hz: slow enough to move the tool (the
-    # hand's stiffness absorbs a faster one), fast enough to vary within an approach.
+    # First-order low-pass of white noise, Hz: it sets how long one push lasts (1 s/(2 pi f)).
     cutoff_hz: float = 1.0
     limit: float = 3.0  # the torque is clipped at this many standard deviations
     servo_dt: float = 0.002  # s, period the noise filter runs at
@@ -229,15 +228,18 @@ class Exploring(TeleopMethod):
         self._a = 1.0 - np.exp(-2 * np.pi * config.cutoff_hz * config.servo_dt)
         # Innovation scale that makes the filtered noise's stationary std equal ``std``.
         self._gain = config.std * np.sqrt(1.0 - (1.0 - self._a) ** 2)
+        self._bound = config.limit * config.std
         self.torque = np.zeros((len(SIDES), 7))
+        self._noise = np.zeros_like(self.torque)
 
     def leader_torque(self, leader, follower, out) -> None:
         """The base method's torque plus the current exploration torque."""
         self.base.leader_torque(leader, follower, out)
+        self.rng.standard_normal(out=self._noise)
+        self._noise *= self._gain
         self.torque *= 1.0 - self._a
-        self.torque += self._gain * self.rng.standard_normal(self.torque.shape)
-        bound = self.config.limit * self.config.std
-        np.clip(self.torque, -bound, bound, out=self.torque)
+        self.torque += self._noise
+        np.clip(self.torque, -self._bound, self._bound, out=self.torque)
         for i, (_, _, _, _, effort) in enumerate(_KEYS):
             out[effort] += self.torque[i]
 
