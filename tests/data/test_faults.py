@@ -14,9 +14,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from teleguide.data.lerobot import DatasetError
 from teleguide.data.reader import load_dataset
 from teleguide.data.writer import DatasetWriter
+from teleguide.errors import DatasetError
 from teleguide.sim.collect import CollectConfig, collect
 
 COLLECT = (

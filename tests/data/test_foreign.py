@@ -8,9 +8,12 @@ import json
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+import pytest
 
+from teleguide.data.inspect import verify_dataset
 from teleguide.data.reader import load_dataset
 from teleguide.data.transitions import build_transitions
+from teleguide.errors import DatasetError
 
 
 def _lerobot_style(root, lengths):
@@ -94,3 +97,59 @@ def test_a_lerobot_dataset_trains_with_a_labels_file(tmp_path):
     # Episode 1 has no failure frame: it fails at its last frame.
     np.testing.assert_array_equal(t.failure_soon[5:8], [0, 1, 1])
     np.testing.assert_array_equal(t.failure_soon[8:], [1, 1, 1, 1])
+
+
+def _episodes_json(tmp_path):
+    """Labels as a new user writes them: under "episodes", with boolean success."""
+    path = tmp_path / "labels.json"
+    episodes = {
+        "0": {"success": True, "failure_frame": None},
+        "1": {"success": False, "failure_frame": None},
+        "2": {"success": False, "failure_frame": 1},
+    }
+    path.write_text(json.dumps({"episodes": episodes}))
+    return path
+
+
+def test_transitions_from_an_episodes_labels_json(tmp_path):
+    root = tmp_path / "towel"
+    state, _ = _lerobot_style(root, [5, 3, 4])
+    dataset = load_dataset(root, labels=_episodes_json(tmp_path))
+    t = build_transitions(dataset, horizon=1, observation_keys=("observation.state",))
+    np.testing.assert_array_equal(t.observations, state)
+    np.testing.assert_array_equal(t.rewards, [1.0] * 5 + [-1.0] * 7)
+    np.testing.assert_array_equal(t.failure_soon, [0] * 5 + [0, 1, 1] + [1, 1, 1, 1])
+
+
+def _set(table: pa.Table, name: str, values) -> pa.Table:
+    return table.set_column(table.column_names.index(name), name, pa.array(values, pa.int64()))
+
+
+def _shifted(table: pa.Table) -> pa.Table:
+    return _set(table, "index", np.arange(12) + (np.arange(12) >= 8))
+
+
+def _unlisted(table: pa.Table) -> pa.Table:
+    return pa.concat_tables([table, _set(table.slice(0, 1), "episode_index", [3])])
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        # episode 1's last frame lost from a file of three episodes
+        (lambda t: pa.concat_tables([t.slice(0, 7), t.slice(8)]), r", episode 1: 2 frames"),
+        # episode 2's rows shifted off its dataset_from_index..dataset_to_index
+        (_shifted, r", episode 2: rows 9\.\.13, metadata says 8\.\.12"),
+        (_unlisted, r": rows of episodes \[3\] not in meta/episodes"),
+    ],
+)
+def test_verify_reads_a_file_of_several_episodes(tmp_path, change, message):
+    root = tmp_path / "towel"
+    _lerobot_style(root, [5, 3, 4])
+    labels = _episodes_json(tmp_path)
+    summary = verify_dataset(root, labels=labels)
+    assert (summary["files"], summary["data_files"], summary["frames"]) == (4, 1, 12)
+    path = root / "data" / "chunk-000" / "file-000.parquet"
+    pq.write_table(change(pq.read_table(path)), path)
+    with pytest.raises(DatasetError, match=rf"file-000\.parquet{message}"):
+        verify_dataset(root, labels=labels)

@@ -8,7 +8,8 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from teleguide.data.reader import load_dataset
-from teleguide.data.schema import ACTION, STATE, episode_frames, episode_record
+from teleguide.data.schema import ACTION, STATE
+from teleguide.sim.episode import episode_frames, episode_record
 from teleguide.sim.rollout import run_episode
 
 

@@ -1,12 +1,17 @@
-"""What a dataset holds, as text, and one episode's trajectories as a figure."""
+"""What a dataset holds, as text; a full read that proves every file whole; and one
+episode's trajectories as a figure."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
+from teleguide.data import lerobot as fmt
 from teleguide.data.labels import outcome_counts
-from teleguide.data.reader import Dataset
+from teleguide.data.reader import Dataset, load_dataset
 from teleguide.data.schema import CONTACT, STATE
+from teleguide.errors import DatasetError
 
 
 def summarize_dataset(dataset: Dataset) -> dict:
@@ -51,6 +56,74 @@ def format_summary(summary: dict) -> str:
     ]
     lines += [f"  {name:34s} {shape}" for name, shape in summary["features"].items()]
     return "\n".join(lines)
+
+
+def verify_dataset(root: Path | str, labels: Path | str | None = None) -> dict:
+    """Read every file of the dataset whole, since the summary above trusts the metadata
+    and would count a truncated data file as whole. Raises :class:`DatasetError` naming
+    the first file at fault, in this order:
+
+    1. ``meta/info.json``: valid JSON, a v3 dataset with ``fps``, ``features``,
+       ``data_path``, and ``total_episodes``/``total_frames`` (where given) equal to
+       what the episode metadata adds up to;
+    2. ``meta/episodes/*/*.parquet``, sorted: readable, with the columns the reader
+       needs, no episode index twice; then ``meta/tasks.parquet`` when present, and
+       ``labels`` when given (every episode needs an outcome from one or the other);
+    3. ``meta/stats.json`` when present: valid JSON whose min/max/mean/std have each
+       feature's width and are finite;
+    4. every data file the episode metadata refers to, sorted, read whole: each declared
+       feature present with its width and, for floats, no NaN or infinity; each
+       episode with exactly ``length`` rows, its ``index`` column running from
+       ``dataset_from_index`` to ``dataset_to_index``; no rows of unlisted episodes.
+
+    Returns the files read, the data files among them, the episodes and the frames.
+    """
+    root = Path(root)
+    dataset = load_dataset(root, labels=labels)
+    info_path = root / fmt.INFO_PATH
+    for key, total in (
+        ("total_episodes", len(dataset.episodes)),
+        ("total_frames", dataset.num_frames),
+    ):
+        if key in dataset.info and dataset.info[key] != total:
+            raise DatasetError(f"{info_path}: {key} {dataset.info[key]}, meta/episodes has {total}")
+    meta = 1 + len(list((root / "meta" / "episodes").glob("*/*.parquet")))
+    meta += (root / fmt.TASKS_PATH).exists()
+    if (root / fmt.STATS_PATH).exists():
+        _check_stats(root / fmt.STATS_PATH, dataset.features)
+        meta += 1
+    data = dataset.validate()
+    return {
+        "root": str(root),
+        "files": meta + data["data_files"],
+        "data_files": data["data_files"],
+        "episodes": len(dataset.episodes),
+        "frames": data["frames"],
+    }
+
+
+def _check_stats(path: Path, features: dict[str, dict]) -> None:
+    """Statistics normalise training inputs: a NaN or a wrong width there spoils them all."""
+    stats = fmt.read_json(path)
+    if not isinstance(stats, dict):
+        raise DatasetError(f"{path}: expected an object of feature -> statistics")
+    for name, feature in features.items():
+        entry = stats.get(name, {})
+        if not isinstance(entry, dict):
+            raise DatasetError(f"{path}: {name}: expected an object of statistics")
+        for stat, value in entry.items():
+            if stat == "count" or feature["dtype"] == "image":  # images: per channel
+                continue
+            try:
+                values = np.asarray(value, dtype=np.float64).reshape(1, -1)
+            except (TypeError, ValueError):
+                raise DatasetError(f"{path}: {name} {stat} is not numbers") from None
+            fmt.check_feature(values, f"{name}/{stat}", feature, str(path))
+
+
+def format_verification(summary: dict) -> str:
+    """The verification's one line."""
+    return f"verified  {summary['data_files']} data files, {summary['frames']} frames: all readable"
 
 
 def plot_episode(dataset: Dataset, index: int, out: Path) -> Path:

@@ -17,6 +17,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from teleguide.errors import DatasetError
+
 CODEBASE_VERSION = "v3.0"
 CHUNKS_SIZE = 1000  # files per chunk folder, as LeRobot
 DATA_FILES_SIZE_IN_MB = 100
@@ -25,10 +27,6 @@ DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 INFO_PATH, STATS_PATH, TASKS_PATH = "meta/info.json", "meta/stats.json", "meta/tasks.parquet"
 STATS = ("min", "max", "mean", "std", "count")
-
-
-class DatasetError(ValueError):
-    """A dataset that cannot be read or written as asked, with the file at fault."""
 
 
 def check_feature(values: np.ndarray, name: str, feature: dict, where: str) -> None:

@@ -11,11 +11,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 
 from teleguide.data import lerobot as fmt
 from teleguide.data.labels import Label, load_labels
-from teleguide.data.lerobot import DatasetError
+from teleguide.errors import DatasetError
+
+# What the reader needs of every episode-metadata row to find the episode's frames.
+EPISODE_COLUMNS = ("episode_index", "length", "data/chunk_index", "data/file_index")
 
 
 def read_episode_metadata(root: Path) -> list[dict]:
@@ -26,8 +28,9 @@ def read_episode_metadata(root: Path) -> list[dict]:
     rows = []
     for path in paths:
         table = fmt.read_table(path)
-        if "episode_index" not in table.column_names:
-            raise DatasetError(f"{path}: no episode_index column")
+        missing = [c for c in EPISODE_COLUMNS if c not in table.column_names]
+        if missing:
+            raise DatasetError(f"{path}: no {', '.join(missing)} column")
         rows += table.to_pylist()
     rows.sort(key=lambda r: r["episode_index"])
     indices = [r["episode_index"] for r in rows]
@@ -45,7 +48,9 @@ class Dataset:
     episodes: list[dict]  # metadata rows, sorted by episode index
     tasks: dict[int, str]
     labels: dict[int, Label]  # episode index -> outcome and failure frame
-    _tables: dict[Path, pa.Table] = field(default_factory=dict, repr=False)
+    _file: tuple[Path, dict[str, np.ndarray], dict[int, np.ndarray]] | None = field(
+        default=None, repr=False
+    )  # the last data file read: its columns, and each episode's rows in it
     _rows: dict[int, dict] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -66,27 +71,38 @@ class Dataset:
         """Frames over all episodes."""
         return sum(int(e["length"]) for e in self.episodes)
 
-    def episode(self, index: int) -> dict[str, np.ndarray]:
-        """Every feature of one episode, as arrays of shape (T,) or (T, width)."""
+    def data_path(self, index: int) -> Path:
+        """The data file holding episode ``index``."""
         row = self.row(index)
-        path = self.root / self.info["data_path"].format(
+        return self.root / self.info["data_path"].format(
             chunk_index=row["data/chunk_index"], file_index=row["data/file_index"]
         )
-        if path not in self._tables:
-            self._tables = {path: fmt.read_table(path)}  # keep one file in memory
-        table = self._tables[path]
-        out = {}
-        for name in self.features:
-            if name not in table.column_names:
-                raise DatasetError(f"{path}: feature {name!r} is missing")
-            out[name] = fmt.to_numpy(table.column(name), name, str(path))
-        mask = out["episode_index"] == index
-        out = {k: v[mask] for k, v in out.items()}
+
+    def _read(self, path: Path) -> tuple[dict[str, np.ndarray], dict[int, np.ndarray]]:
+        """Every feature of one data file as arrays, and the rows of each episode in it.
+        Only the last file read is kept: a LeRobot file holds many episodes, read in turn."""
+        if self._file is None or self._file[0] != path:
+            table = fmt.read_table(path)
+            columns = {}
+            for name in self.features:
+                if name not in table.column_names:
+                    raise DatasetError(f"{path}: feature {name!r} is missing")
+                columns[name] = fmt.to_numpy(table.column(name), name, str(path))
+            order = np.argsort(columns["episode_index"], kind="stable")
+            indices, starts = np.unique(columns["episode_index"][order], return_index=True)
+            rows = dict(zip(indices.tolist(), np.split(order, starts[1:]), strict=True))
+            self._file = (path, columns, rows)
+        return self._file[1], self._file[2]
+
+    def episode(self, index: int) -> dict[str, np.ndarray]:
+        """Every feature of one episode, as arrays of shape (T,) or (T, width)."""
+        row, path = self.row(index), self.data_path(index)
+        columns, rows = self._read(path)
+        take = rows.get(index, np.zeros(0, dtype=np.int64))
+        out = {name: values[take] for name, values in columns.items()}
         where = f"{path}, episode {index}"
-        if len(out["episode_index"]) != int(row["length"]):
-            raise DatasetError(
-                f"{where}: {len(out['episode_index'])} frames, metadata says {row['length']}"
-            )
+        if len(take) != int(row["length"]):
+            raise DatasetError(f"{where}: {len(take)} frames, metadata says {row['length']}")
         for name, feature in self.features.items():
             fmt.check_feature(out[name], name, feature, where)
         return out
@@ -97,10 +113,38 @@ class Dataset:
             raise KeyError(f"no episode {index} in {self.root}")
         return self._rows[index]
 
-    def validate(self) -> None:
-        """Read every episode once: raises on the first problem found."""
+    def validate(self) -> dict:
+        """Read every data file the episode metadata refers to, whole, in sorted order,
+        and raise on the first problem: a missing or truncated file, a missing feature,
+        a wrong width, NaN or infinity, an episode with other frames than its ``length``
+        (or its ``dataset_from_index``..``dataset_to_index`` range and the ``index``
+        column, where given), rows of episodes the metadata does not list. Returns the
+        number of data files and frames read."""
+        by_file: dict[Path, list[dict]] = {}
         for row in self.episodes:
-            self.episode(row["episode_index"])
+            by_file.setdefault(self.data_path(row["episode_index"]), []).append(row)
+        for path in sorted(by_file):
+            for row in by_file[path]:
+                _check_range(path, row, self.episode(row["episode_index"]))
+            extra = sorted(set(self._read(path)[1]) - {r["episode_index"] for r in by_file[path]})
+            if extra:
+                raise DatasetError(f"{path}: rows of episodes {extra} not in meta/episodes")
+        return {"data_files": len(by_file), "frames": self.num_frames}
+
+
+def _check_range(path: Path, row: dict, frames: dict[str, np.ndarray]) -> None:
+    """An episode's ``dataset_from_index``..``dataset_to_index`` spans its length and,
+    where the data has an ``index`` column, exactly its rows' indices."""
+    start, stop = row.get("dataset_from_index"), row.get("dataset_to_index")
+    if start is None or stop is None:
+        return
+    index = frames.get("index", np.arange(start, start + int(row["length"])))
+    if not np.array_equal(index, np.arange(start, stop)):
+        span = f"{index[0]}..{index[-1] + 1}" if len(index) else "none"
+        raise DatasetError(
+            f"{path}, episode {row['episode_index']}: rows {span}, metadata says "
+            f"{start}..{stop} (dataset_from_index..dataset_to_index)"
+        )
 
 
 def load_dataset(root: Path | str, labels: Path | str | None = None) -> Dataset:
@@ -118,6 +162,8 @@ def load_dataset(root: Path | str, labels: Path | str | None = None) -> Dataset:
     for key in ("fps", "features", "data_path"):
         if key not in info:
             raise DatasetError(f"{root / fmt.INFO_PATH}: no {key!r}")
+    if "episode_index" not in info["features"]:
+        raise DatasetError(f"{root / fmt.INFO_PATH}: no 'episode_index' feature")
     episodes = read_episode_metadata(root)
     tasks = fmt.read_tasks(root) if (root / fmt.TASKS_PATH).exists() else {}
     given = load_labels(labels) if labels is not None else {}
@@ -135,4 +181,4 @@ def load_dataset(root: Path | str, labels: Path | str | None = None) -> Dataset:
                 f"{root}: episode {index} has no outcome; give a labels file "
                 "(episode index -> success/failure)"
             )
-    return Dataset(root, info, episodes, tasks, resolved)
+    return Dataset(root=root, info=info, episodes=episodes, tasks=tasks, labels=resolved)

@@ -18,18 +18,10 @@ none), task, method, operator skill, population and seed, and the operator's par
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-from teleguide.teleop.interfaces import SIDES
+from teleguide.arms import N_JOINTS, SIDES
 
-if TYPE_CHECKING:
-    from teleguide.sim.rollout import Episode
-
-N_JOINTS = 7
 STATE = "observation.state"
 ENVIRONMENT = "observation.environment_state"
 CONTACT = "observation.contact_torque"
@@ -134,53 +126,3 @@ def action_slices() -> dict[str, slice]:
     """Each arm's joint-velocity entries in ``action``."""
     width = N_JOINTS + 1
     return {s: slice(i * width, i * width + N_JOINTS) for i, s in enumerate(SIDES)}
-
-
-def episode_frames(episode: Episode) -> dict[str, np.ndarray]:
-    """The per-frame columns of one episode (without the dataset's index columns)."""
-    f = episode.frames
-    n = len(f["timestamp"])
-
-    def stack(parts: list[str]) -> np.ndarray:
-        return np.concatenate([f[p].reshape(n, -1) for p in parts], axis=1).astype(np.float32)
-
-    state = [f"{g}.{s}_{k}" for s in SIDES for g, k in STATE_PARTS]
-    reward = 1.0 if episode.outcome.success else -1.0
-    assist = {k: np.asarray(f[k], dtype=np.float32) for k in ASSIST_FEATURES if k in f}
-    done = np.zeros(n, dtype=bool)
-    done[-1] = True
-    return {
-        STATE: stack(state),
-        ENVIRONMENT: np.asarray(f["environment_state"], dtype=np.float32).reshape(n, -1),
-        CONTACT: stack([f"follower.{s}_joint.tau_ext" for s in SIDES]),
-        LEADER_TORQUE: stack([f"leader_torque.{s}_joint.effort" for s in SIDES]),
-        ACTION: stack([f"action.{s}_{k}" for s in SIDES for k in ACTION_PARTS]),
-        REWARD: np.full(n, reward, dtype=np.float32),
-        DONE: done,
-        SUCCESS: done & episode.outcome.success,
-        "timestamp": np.asarray(f["timestamp"], dtype=np.float32),
-        **assist,
-    }
-
-
-def episode_record(episode: Episode, operators: str) -> dict:
-    """The per-episode metadata of one episode (JSON-ready scalars and strings)."""
-    summary = episode.summary()
-    frame = summary["event_frame"]
-    event = summary["event_time_s"]
-    return {
-        "outcome": summary["outcome"],
-        "cause": summary["cause"],
-        "failure_frame": -1 if frame is None or summary["outcome"] == "success" else int(frame),
-        "event_time_s": float("nan") if event is None else float(event),
-        "duration_s": float(summary["duration_s"]),
-        "task": episode.task,
-        "method": episode.method,
-        "skill": episode.skill,
-        "operators": operators,
-        "seed": int(episode.seed),
-        "detail": summary["detail"],
-        "operator": json.dumps(asdict(episode.operator), sort_keys=True),
-        "exploration_std": float(summary["exploration_std"]),
-        "exploration_hz": float(summary["exploration_hz"]),
-    }

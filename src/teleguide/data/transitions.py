@@ -10,6 +10,7 @@ import numpy as np
 from teleguide.data.labels import failure_within, step_rewards
 from teleguide.data.reader import Dataset
 from teleguide.data.schema import ACTION, ENVIRONMENT, STATE
+from teleguide.errors import DatasetError
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,7 @@ def build_transitions(
         frames = dataset.episode(index)
         missing = [k for k in (*observation_keys, action_key) if k not in frames]
         if missing:
-            raise KeyError(f"{dataset.root}: no feature {missing}; has {sorted(frames)}")
+            raise DatasetError(f"{dataset.root}: no feature {missing}; has {sorted(frames)}")
         obs = np.concatenate(
             [frames[k].reshape(len(frames[k]), -1) for k in observation_keys], axis=1
         ).astype(np.float32)
@@ -71,5 +72,5 @@ def build_transitions(
         parts["episode_index"].append(np.full(n, index, dtype=np.int64))
         parts["frame_index"].append(np.arange(n, dtype=np.int64))
     if not chosen:
-        raise ValueError("no episodes to build transitions from")
+        raise DatasetError("no episodes to build transitions from")
     return Transitions(**{k: np.concatenate(v) for k, v in parts.items()})

@@ -16,7 +16,7 @@ import numpy as np
 import pyarrow as pa
 
 from teleguide.data import lerobot as fmt
-from teleguide.data.lerobot import DatasetError
+from teleguide.errors import DatasetError
 
 ROBOT_TYPE = "xarm7_bimanual"
 
