@@ -8,37 +8,37 @@ each method (force feedback should cut them, as the paper finds).
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import asdict
 
-from teleguide.sim.compare import compare, estops_by_method, outcome_table
+from teleguide.diagnostics.compare import compare, estops_by_method, outcome_table
 from teleguide.sim.tasks import TASKS
+from teleguide.strict_json import dumps
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--tasks", default=",".join(TASKS))
-    parser.add_argument("--methods", default="factr")
-    parser.add_argument("--skills", default="expert,novice")
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS))
+    parser.add_argument("--methods", nargs="+", default=["factr"])
+    parser.add_argument("--skills", nargs="+", default=["expert", "novice"])
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument("--seed", type=int, default=10_000)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", default="", help="also write every trial here")
     args = parser.parse_args()
     results = compare(
-        args.tasks.split(","),
-        args.methods.split(","),
-        args.skills.split(","),
-        args.episodes,
-        args.seed,
-        args.workers,
+        tasks=args.tasks,
+        methods=args.methods,
+        skills=args.skills,
+        trials=args.episodes,
+        seed=args.seed,
+        workers=args.workers,
     )
     print(outcome_table(results))
     stops = estops_by_method(results)
     print("\nemergency stops: " + ", ".join(f"{m} {n}" for m, n in stops.items()))
     if args.json:
         with open(args.json, "w") as f:
-            json.dump([asdict(r) for r in results], f, indent=1)
+            f.write(dumps([asdict(r) for r in results], indent=1))
 
 
 if __name__ == "__main__":

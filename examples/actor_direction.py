@@ -18,8 +18,13 @@ import numpy as np
 import tyro
 
 from teleguide.data.schema import action_slices
+from teleguide.diagnostics.approach import (
+    MIN_OFFSET,
+    goal_error,
+    lateral_jacobians,
+    lateral_velocity,
+)
 from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.approach import MIN_OFFSET, goal_error, lateral_jacobians, lateral_velocity
 from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task

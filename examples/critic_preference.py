@@ -22,9 +22,7 @@ import tyro
 
 from teleguide.data.reader import Dataset, load_dataset
 from teleguide.data.schema import ACTION, ENVIRONMENT, STATE, action_slices
-from teleguide.learn.export import NumpyModel
-from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.approach import (
+from teleguide.diagnostics.approach import (
     MIN_OFFSET,
     follower_joints,
     goal_error,
@@ -32,6 +30,8 @@ from teleguide.sim.approach import (
     lateral_jacobians,
     lateral_velocity,
 )
+from teleguide.learn.export import NumpyModel
+from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
 

@@ -22,9 +22,14 @@ import tyro
 
 from teleguide.assist.guidance import GuidanceConfig
 from teleguide.data.schema import action_slices, state_names
+from teleguide.diagnostics.approach import (
+    follower_joints,
+    goal_error,
+    joints_for,
+    lateral_jacobians,
+)
 from teleguide.learn.export import NumpyModel
 from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.approach import follower_joints, goal_error, joints_for, lateral_jacobians
 from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task

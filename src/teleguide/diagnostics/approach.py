@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 
 from teleguide.data.schema import state_names
+from teleguide.errors import check_name
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks.peg_insert import SOCKET_H
@@ -47,8 +48,7 @@ def goal_error(
     """Goal minus held part (m, world frame), or None unless the part is between ``floor``
     and ``window`` metres above its goal. ``features`` are the task's object features,
     named by ``names``."""
-    if task not in CARRIERS:
-        raise KeyError(f"no goal geometry for {task!r}; expected one of {sorted(CARRIERS)}")
+    check_name("task with goal geometry", task, sorted(CARRIERS))
     at = {n: i for i, n in enumerate(names)}
 
     def vec(body: str, part: str = "") -> np.ndarray:

@@ -35,7 +35,10 @@ class Trial:
 def _run(job: tuple[str, str, str, int]) -> Trial:
     task, method, skill, seed = job
     episode = run_episode(task, method, skill, seed)
-    return Trial(task, method, skill, seed, episode.outcome.cause, episode.outcome.time)
+    outcome = episode.outcome
+    return Trial(
+        task=task, method=method, skill=skill, seed=seed, cause=outcome.cause, time=outcome.time
+    )
 
 
 def compare(

@@ -4,15 +4,15 @@ import numpy as np
 import pytest
 
 from teleguide.data.schema import state_names
-from teleguide.robot.arm import XARM7_HOME
-from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.approach import (
+from teleguide.diagnostics.approach import (
     follower_joints,
     goal_error,
     joints_for,
     lateral_jacobians,
     lateral_velocity,
 )
+from teleguide.robot.arm import XARM7_HOME
+from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
 from teleguide.sim.tasks.peg_insert import SOCKET_H
@@ -44,7 +44,7 @@ def test_outside_the_final_approach_there_is_no_offset(offset):
 
 
 def test_only_tasks_with_a_goal_geometry():
-    with pytest.raises(KeyError, match="no goal geometry"):
+    with pytest.raises(KeyError, match="unknown task with goal geometry 'box_open'"):
         goal_error("box_open", np.zeros(14), [])
 
 
