@@ -16,7 +16,7 @@ import numpy as np
 
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.backend import PlatformConfig, SimPlatform, make_sim_session
+from teleguide.sim.backend import PlatformConfig, SimLeaderPair, SimPlatform, make_sim_session
 from teleguide.sim.scene import LEFT_BIT, RIGHT_BIT, WORLD_BIT, SceneConfig, build_follower_scene
 
 BLOCK_HEIGHT = 0.12  # m above the table
@@ -70,7 +70,9 @@ def press(method: str, overshoot: float = 0.04, stiffness: float = 4.0) -> Press
     durations = (1.5, 1.5, 1.0, 1.0)
     starts = np.cumsum((0.0, *durations))
     teleop = session.teleop
-    log = {"tau_ext": [], "feedback": [], "push": [], "err": []}
+    if not isinstance(teleop, SimLeaderPair):  # the hand below pushes on simulated leaders
+        raise TypeError(f"press needs a simulated leader pair, got {type(teleop).__name__}")
+    log: dict[str, list[float]] = {"tau_ext": [], "feedback": [], "push": [], "err": []}
 
     def hand(t, leader, follower):
         k = min(int(np.searchsorted(starts, t, side="right")) - 1, len(durations) - 1)

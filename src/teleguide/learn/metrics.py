@@ -11,9 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def auroc(positives: np.ndarray, negatives: np.ndarray) -> float:
+def auroc(positives: ArrayLike, negatives: ArrayLike) -> float:
     """Area under the ROC curve (Mann-Whitney, ties counted half)."""
     pos, neg = np.asarray(positives, float), np.asarray(negatives, float)
     if not pos.size or not neg.size:
@@ -114,7 +115,7 @@ def plot_scores(
         ax = axes[0 if ok else 1]
         t = np.arange(len(q)) / fps
         line = ax.plot(t, q, lw=1.2)[0]
-        if not ok:
+        if f is not None:  # a failed episode (not ``ok``): mark its failure frame
             ax.axvline(f / fps, color=line.get_color(), ls=":", lw=1)
         shown[ok] += 1
     for ax, title in zip(axes, ("successful", "failed (dotted: failure frame)"), strict=True):

@@ -22,6 +22,15 @@ class Normalizer(nn.Module):
     """Observation standardisation and the action box ``[low, high]`` (buffers, saved
     with the weights)."""
 
+    # Buffers registered in __init__; declared here because ``nn.Module.__getattr__``
+    # types them as ``Tensor | Module``.
+    obs_mean: torch.Tensor
+    obs_std: torch.Tensor
+    obs_low: torch.Tensor
+    obs_high: torch.Tensor
+    act_low: torch.Tensor
+    act_high: torch.Tensor
+
     def __init__(self, obs_dim: int, act_dim: int) -> None:
         super().__init__()
         self.register_buffer("obs_mean", torch.zeros(obs_dim))

@@ -108,7 +108,7 @@ def leader_params(follower: ArmParams = XARM7, scale: float = 0.75) -> ArmParams
         follower,
         name=f"{follower.name}_leader",
         link_mass=(0.090, 0.080, 0.060, 0.060, 0.045, 0.040, 0.030),
-        link_com=tuple(tuple(scale * c for c in com) for com in follower.link_com),
+        link_com=tuple((scale * x, scale * y, scale * z) for x, y, z in follower.link_com),
         torque_limit=(1.5,) * follower.n_joints,
         link_radius=tuple(0.5 * scale * r for r in follower.link_radius),
         joint_damping=(0.004,) * follower.n_joints,

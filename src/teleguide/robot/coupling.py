@@ -7,7 +7,7 @@ margin, so a leader pushed past a limit never commands the follower into one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -22,6 +22,12 @@ class JointCoupling:
     follower_lower: tuple[float, ...] = (-np.inf,) * 7
     follower_upper: tuple[float, ...] = (np.inf,) * 7
     limit_margin: float = 0.02  # rad kept clear of the follower's limits
+    # Caches set in __post_init__ from the fields above: not constructor arguments, and
+    # left out of repr, equality and hashing, which the tuples above already define.
+    _gain: np.ndarray = field(init=False, repr=False, compare=False)
+    _q0: np.ndarray = field(init=False, repr=False, compare=False)
+    _lo: np.ndarray = field(init=False, repr=False, compare=False)
+    _hi: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         n = len(self.signs)

@@ -153,7 +153,9 @@ class ArmKinematics:
                 rot_err = 0.0
                 err, J = err_pos, jac[:3]
             if pos_err < config.pos_tol and rot_err < config.rot_tol:
-                return IKResult(q, pos_err, rot_err, it, True)
+                return IKResult(
+                    q=q, pos_error=pos_err, rot_error=rot_err, iterations=it, converged=True
+                )
             pinv = J.T @ np.linalg.inv(J @ J.T + eye_task[J.shape[0]])
             dq = pinv @ err
             if config.posture_gain > 0:
@@ -169,4 +171,10 @@ class ArmKinematics:
             mujoco.mju_subQuat(err_rot, target_quat, quat)
             rot_err = float(np.linalg.norm(err_rot))
         converged = pos_err < config.pos_tol and rot_err < config.rot_tol
-        return IKResult(q, pos_err, rot_err, config.max_iters, converged)
+        return IKResult(
+            q=q,
+            pos_error=pos_err,
+            rot_error=rot_err,
+            iterations=config.max_iters,
+            converged=converged,
+        )

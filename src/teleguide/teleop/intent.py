@@ -14,9 +14,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from teleguide.arms import SIDES
+from teleguide.errors import UnknownNameError
 from teleguide.robot.coupling import JointCoupling
 from teleguide.robot.kinematics import ArmKinematics, IKConfig
-from teleguide.teleop.interfaces import SIDES, Teleoperator, check_keys
+from teleguide.teleop.interfaces import Teleoperator, check_keys
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,10 @@ class IntentTeleoperator(Teleoperator):
             self._ik = IKConfig(max_iters=25)
             self._every = max(1, round(1.0 / (vr.rate * servo_dt)))
             self._delay = max(1, round(vr.latency / servo_dt))
-            self._history = {s: deque(maxlen=self._delay + 1) for s in SIDES}
+            # Per side, (intent pose, grip) samples; the oldest is the delayed one.
+            self._history: dict[str, deque[tuple[np.ndarray, float]]] = {
+                s: deque(maxlen=self._delay + 1) for s in SIDES
+            }
             for s in SIDES:
                 self._history[s].append((self.intent[s].copy(), 0.0))
             self._ticks = 0
@@ -70,7 +75,7 @@ class IntentTeleoperator(Teleoperator):
     def set_intent(self, side: str, q_leader: np.ndarray, grip: float) -> None:
         """The operator's intended leader-space angles and trigger closure now."""
         if side not in SIDES:
-            raise KeyError(f"unknown side {side!r}; expected one of {SIDES}")
+            raise UnknownNameError("side", side, SIDES)
         if np.isfinite(q_leader).all():
             self.intent[side][:] = q_leader
         if np.isfinite(grip):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from teleguide.errors import check_name
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks.base import Task
 from teleguide.sim.tasks.box_open import BoxOpen
@@ -16,8 +17,7 @@ TASKS: dict[str, type[Task]] = {
 
 def get_task(name: str, scene: SceneConfig = SceneConfig()) -> Task:
     """A fresh task instance by name."""
-    if name not in TASKS:
-        raise KeyError(f"unknown task {name!r}; expected one of {sorted(TASKS)}")
+    check_name("task", name, TASKS)
     return TASKS[name](scene)
 
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numpy.typing import ArrayLike
 
 from teleguide.sim.operator import Waypoint
 from teleguide.sim.scene import LEFT_BIT, RIGHT_BIT, WORLD_BIT, SceneConfig
@@ -143,7 +144,7 @@ def carry(goal: str, held: str, hand: str, lift: float = 0.0):
 
 
 def set_free_pose(
-    model: mujoco.MjModel, data: mujoco.MjData, body: str, pos: np.ndarray, yaw: float = 0.0
+    model: mujoco.MjModel, data: mujoco.MjData, body: str, pos: ArrayLike, yaw: float = 0.0
 ) -> None:
     """Place a free-floating body at ``pos`` with a yaw about z, at rest."""
     jnt = model.body(body).jntadr[0]
