@@ -1,7 +1,5 @@
 """The platform demo end to end: force feedback lowers the contact torque of a press."""
 
-import pytest
-
 from teleguide.cli import main
 from teleguide.demo import press
 
@@ -37,10 +35,3 @@ def test_cli_collect_writes_a_summary(tmp_path, monkeypatch):
     assert (out / "summary.json").exists()
     assert (out / "meta" / "info.json").exists()
     assert (out / "data" / "chunk-000" / "file-000.parquet").exists()
-
-
-def test_cli_collect_rejects_unknown_names(monkeypatch):
-    argv = ["teleguide", "collect", "--task", "laundry", "--out", "/tmp/never"]
-    monkeypatch.setattr("sys.argv", argv)
-    with pytest.raises(SystemExit, match="unknown task"):
-        main()

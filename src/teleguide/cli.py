@@ -1,17 +1,32 @@
 """One command line: ``teleguide demo | teleop | tasks | collect | inspect | train |
-evaluate``."""
+evaluate``.
+
+Each command takes its stage's config whole (tyro builds the flags from the frozen
+dataclass), and every refusal of the library, a :class:`teleguide.errors.TeleguideError`,
+ends the command with one line ``error: ...`` and exit status 2.
+"""
 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
+import sys
+from collections.abc import Callable
+from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
+from teleguide.errors import CheckpointError, DatasetError, TeleguideError, check_name
+from teleguide.eval.protocol import EvalConfig
 from teleguide.learn.config import LearnConfig
-from teleguide.teleop.methods import METHODS
+from teleguide.sim.collect import CollectConfig
+from teleguide.strict_json import dumps
+from teleguide.teleop.registry import LEADER_LAWS
+
+EXIT_REFUSED = 2  # as argparse (and tyro) exit on a bad command line
+
+Whole = tyro.conf.arg(name="")  # a config's fields as top-level flags
 
 
 def demo(
@@ -24,57 +39,35 @@ def demo(
     """The whole pipeline on the simulated default for two tasks: collect (mixed
     operators, factr), train, evaluate every method on held-out operators, print the
     table. ``make demo`` runs it."""
-    from teleguide.data.lerobot import DatasetError
     from teleguide.demo import press_table
     from teleguide.eval.pipeline import PipelineConfig, run_pipeline
-    from teleguide.learn.checkpoint import CheckpointError
 
     press_table(("gello", "factr"))
     base = PipelineConfig()
-    learn = LearnConfig(**{**base.learn.__dict__, "steps": steps})
+    learn = replace(base.learn, steps=steps)
     try:
         run_pipeline(
             PipelineConfig(episodes=episodes, trials=trials, learn=learn, out=out, workers=workers)
         )
     except (DatasetError, CheckpointError) as error:
         hint = f"an earlier demo's {out} is in the way: move it aside"
-        raise SystemExit(f"error: {error}\n({hint})") from None
+        raise type(error)(f"{error} ({hint})") from None
 
 
 def evaluate(
-    tasks: str = "pen_uncap,cup_handover",
-    methods: str = "human,gello,vr,factr,ours",
-    trials: int = 10,
-    models: Path | None = None,
-    seed: int = 100_000,
-    out: Path = Path("runs/evaluate"),
-    workers: int = 2,
-    protocol: str = "quick",
+    config: Annotated[EvalConfig, Whole] = EvalConfig(),
+    protocol: Literal["quick", "paper"] = "quick",
 ) -> None:
     """Every task x method x trial with held-out operators (resumable); writes
     results.json, table.md/.csv/.tex, the figures and report.md. ``--protocol paper``:
     every task, 40 trials per task and method."""
-    from teleguide.eval.protocol import EvalConfig, paper_protocol
     from teleguide.eval.protocol import evaluate as run
+    from teleguide.eval.protocol import paper_protocol
     from teleguide.eval.report import markdown_table, write_report
 
-    if protocol not in ("quick", "paper"):
-        raise SystemExit(f"unknown protocol {protocol!r}; expected quick or paper")
-    try:
-        config = EvalConfig(
-            tuple(tasks.split(",")),
-            tuple(methods.split(",")),
-            trials,
-            models,
-            seed,
-            out=out,
-            workers=workers,
-        )
-        if protocol == "paper":
-            config = paper_protocol(config)
-        trials_run = run(config)
-    except (KeyError, ValueError, FileNotFoundError) as error:
-        raise SystemExit(f"error: {error}") from None
+    if protocol == "paper":
+        config = paper_protocol(config)
+    trials_run = run(config)
     data = write_report(config, trials_run)
     print(markdown_table(data["results"], list(config.tasks), list(config.methods)))
 
@@ -85,11 +78,11 @@ def teleop(
     stiffness: float = 4.0,
     out: Path | None = None,
 ) -> None:
-    """One simulated press with one method; ``--out`` writes the result as JSON."""
+    """One simulated press with one leader law (passive, gello, factr); ``--out``
+    writes the result as JSON."""
     from teleguide.demo import press
 
-    if method not in METHODS:
-        raise SystemExit(f"unknown method {method!r}; expected one of {METHODS}")
+    check_name("leader law", method, LEADER_LAWS)
     result = press(method, overshoot=overshoot, stiffness=stiffness)
     text = json.dumps(asdict(result), indent=2)
     print(text)
@@ -106,48 +99,16 @@ def tasks() -> None:
         print(f"{name:14s} {description}")
 
 
-def collect(
-    task: str,
-    method: str = "factr",
-    episodes: int = 10,
-    operators: str = "mixed",
-    seed: int = 0,
-    out: Path = Path("runs/collect"),
-    workers: int = 1,
-    model: Path | None = None,
-    explore_std: float = 0.0,
-    explore_hz: float = 1.0,
-) -> None:
+def collect(config: Annotated[CollectConfig, Whole]) -> None:
     """Collect episodes with simulated operators into a LeRobot v3 dataset at ``out``
     (resumed when it exists), and write its summary.json. ``explore_std`` (Nm) adds a
     random exploration torque on the leaders, low-passed at ``explore_hz``, which the
     operator feels and corrects."""
-    from teleguide.sim.collect import CollectConfig
     from teleguide.sim.collect import collect as run
 
-    try:
-        summary = run(
-            CollectConfig(
-                task=task,
-                method=method,
-                episodes=episodes,
-                operators=operators,
-                seed=seed,
-                out=out,
-                workers=workers,
-                model=model,
-                explore_std=explore_std,
-                explore_hz=explore_hz,
-            )
-        )
-    except (KeyError, ValueError) as error:  # a bad setting, or a folder it cannot resume
-        raise SystemExit(f"error: {error}") from None
-    print(
-        json.dumps(
-            {k: summary[k] for k in ("episodes", "successes", "failures", "causes", "by_skill")},
-            indent=2,
-        )
-    )
+    summary = run(config)
+    keys = ("episodes", "successes", "failures", "causes", "by_skill")
+    print(dumps({k: summary[k] for k in keys}, indent=2))
 
 
 def inspect(
@@ -155,56 +116,62 @@ def inspect(
     plot: int | None = None,
     out: Path | None = None,
     labels: Path | None = None,
+    verify: bool = False,
 ) -> None:
-    """Summarise a dataset; ``--plot K`` draws episode K's joints and contact torques to
-    ``--out`` (default ``PATH/episode_K.png``)."""
-    from teleguide.data.inspect import format_summary, plot_episode, summarize_dataset
-    from teleguide.data.lerobot import DatasetError
+    """Summarise a dataset; ``--verify`` reads every data file and reports the first
+    corrupt one; ``--plot K`` draws episode K's joints and contact torques to ``--out``
+    (default ``PATH/episode_K.png``)."""
+    from teleguide.data.inspect import (
+        format_summary,
+        format_verification,
+        plot_episode,
+        summarize_dataset,
+        verify_dataset,
+    )
     from teleguide.data.reader import load_dataset
 
-    try:
-        dataset = load_dataset(path, labels=labels)
-        print(format_summary(summarize_dataset(dataset)))
-        if plot is not None:
-            target = plot_episode(dataset, plot, out or path / f"episode_{plot}.png")
-            print(f"plot      {target}")
-    except (DatasetError, KeyError) as error:
-        raise SystemExit(f"error: {error}") from None
+    dataset = load_dataset(path, labels=labels)
+    print(format_summary(summarize_dataset(dataset)))
+    if verify:
+        print(format_verification(verify_dataset(path, labels=labels)))
+    if plot is not None:
+        target = plot_episode(dataset, plot, out or path / f"episode_{plot}.png")
+        print(f"plot      {target}")
 
 
 def train(
     dataset: Path,
     out: Path,
-    config: Annotated[LearnConfig, tyro.conf.arg(name="")] = LearnConfig(),
+    config: Annotated[LearnConfig, Whole] = LearnConfig(),
     labels: Path | None = None,
 ) -> None:
     """Train the critic and actor on a dataset; writes the checkpoint, losses.csv,
     metrics.json and scores.png to ``out`` (resumes from ``out/train_state``)."""
-    from teleguide.data.lerobot import DatasetError
-    from teleguide.learn.checkpoint import CheckpointError
     from teleguide.learn.train import train as run
 
-    try:
-        metrics = run(dataset, out, config, labels=labels)
-    except (DatasetError, CheckpointError) as error:
-        raise SystemExit(f"error: {error}") from None
+    metrics = run(dataset, out, config, labels=labels)
     keys = ("auroc_q", "auroc_aux", "lead_time_median_s", "false_alarm_rate", "heldout_episodes")
-    print(json.dumps({k: metrics[k] for k in keys}, indent=2))
+    print(dumps({k: metrics[k] for k in keys}, indent=2))
 
 
-def main() -> None:
+COMMANDS: dict[str, Callable[..., None]] = {
+    "demo": demo,
+    "teleop": teleop,
+    "tasks": tasks,
+    "collect": collect,
+    "inspect": inspect,
+    "train": train,
+    "evaluate": evaluate,
+}
+
+
+def main(args: list[str] | None = None) -> None:
     """Entry point of the ``teleguide`` command."""
-    tyro.extras.subcommand_cli_from_dict(
-        {
-            "demo": demo,
-            "teleop": teleop,
-            "tasks": tasks,
-            "collect": collect,
-            "inspect": inspect,
-            "train": train,
-            "evaluate": evaluate,
-        }
-    )
+    try:
+        tyro.extras.subcommand_cli_from_dict(COMMANDS, args=args)
+    except TeleguideError as error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(EXIT_REFUSED)
 
 
 if __name__ == "__main__":

@@ -29,15 +29,13 @@ class TowardAligned:
     scores the current command as failing (so g = 1)."""
 
     calibration = _Calibration()
+    obs_dim, act_dim = 60, 16
 
-    def score(self, s, a):
-        return np.zeros(len(s)), np.ones(len(s))
-
-    def act(self, s):
-        a = np.zeros((len(s), 16))
+    def evaluate(self, s, a, failure=True):
+        pi = np.zeros((len(s), 16))
         for side, cols in action_slices().items():
-            a[:, cols] = 2.0 * (ALIGNED[side] - s[:, FOLLOWER_POS[side]])
-        return a
+            pi[:, cols] = 2.0 * (ALIGNED[side] - s[:, FOLLOWER_POS[side]])
+        return np.zeros(len(s)), np.ones(len(s)) if failure else None, pi
 
 
 def _distance_after(model, seconds=1.5) -> tuple[float, float]:

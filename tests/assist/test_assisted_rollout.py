@@ -9,7 +9,8 @@ import pytest
 from teleguide.assist.guidance import GuidanceConfig
 from teleguide.data.reader import load_dataset
 from teleguide.sim.collect import CollectConfig, collect
-from teleguide.sim.rollout import ASSIST_METHODS, run_episode
+from teleguide.sim.rollout import run_episode
+from teleguide.teleop.registry import METHODS
 
 
 @pytest.mark.parametrize("method", ["ours", "ours_const_g", "ours_no_ff", "blend"])
@@ -32,7 +33,7 @@ def test_assisted_episode_logs_the_assistance(tiny_model, method):
     step = GuidanceConfig().dq_max / GuidanceConfig().dt_pi
     assert np.abs(f["assist.dq_des"]).max() <= step + 1e-9
     if method == "ours_const_g":
-        assert set(f["assist.g"]) == {ASSIST_METHODS[method][1]}
+        assert set(f["assist.g"]) == {METHODS[method].fixed_g}
     if method == "blend":
         assert np.abs(f["assist.tau_guide"]).max() > 0  # computed, though never rendered
         assert np.abs(f["leader_torque.left_joint.effort"]).max() < 1.5

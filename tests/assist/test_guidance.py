@@ -29,11 +29,11 @@ class StubModel:
         self.q_norm, self.action = q_norm, np.asarray(action, dtype=float)
         self.calibration = _Calibration(tau)
 
-    def score(self, s, a):
-        return np.full(len(s), self.q_norm), np.zeros(len(s))
+    obs_dim, act_dim = 10, 16
 
-    def act(self, s):
-        return np.tile(self.action, (len(s), 1))
+    def evaluate(self, s, a, failure=True):
+        q = np.full(len(s), self.q_norm)
+        return q, np.zeros(len(s)) if failure else None, np.tile(self.action, (len(s), 1))
 
 
 finite = st.floats(-1e3, 1e3, allow_nan=False)

@@ -8,11 +8,13 @@ import json
 import numpy as np
 import pytest
 
+from teleguide.errors import ConfigError, UnknownNameError
 from teleguide.eval.pipeline import PipelineConfig, run_pipeline
 from teleguide.eval.protocol import EvalConfig, evaluate
 from teleguide.sim.rollout import run_episode
+from teleguide.strict_json import finite_or_none
 
-METHODS = ("human", "gello", "vr", "factr", "ours")
+COMPARED = ("human", "gello", "vr", "factr", "ours")
 TASKS = ("peg_insert", "cup_handover")
 
 
@@ -21,7 +23,7 @@ def demo(tmp_path_factory, tiny_learn):
     out = tmp_path_factory.mktemp("demo")
     learn = tiny_learn(steps=10, save_every=10)
     config = PipelineConfig(
-        tasks=TASKS, episodes=3, trials=2, methods=METHODS, learn=learn, out=out, workers=1
+        tasks=TASKS, episodes=3, trials=2, methods=COMPARED, learn=learn, out=out, workers=1
     )
     return out, run_pipeline(config, progress=False)
 
@@ -29,10 +31,12 @@ def demo(tmp_path_factory, tiny_learn):
 def test_every_output_exists_and_parses(demo):
     out, data = demo
     ev = out / "evaluate"
-    results = json.loads((ev / "results.json").read_text())
-    assert results == json.loads(json.dumps(data))
+    results = _strict_json((ev / "results.json").read_text())
+    assert results == finite_or_none(data)  # NaN in memory is null on disk
+    for line in (ev / "trials.jsonl").read_text().splitlines():
+        _strict_json(line)
     for task in TASKS:
-        for method in METHODS:
+        for method in COMPARED:
             entry = results["results"][task][method]
             for key in (
                 "trials",
@@ -49,13 +53,13 @@ def test_every_output_exists_and_parses(demo):
             ):
                 assert key in entry, key
             assert entry["trials"] == 2
-    assert len(results["trials"]) == len(TASKS) * len(METHODS) * 2
+    assert len(results["trials"]) == len(TASKS) * len(COMPARED) * 2
     table = (ev / "table.md").read_text().splitlines()
-    assert [row.split("|")[1].strip() for row in table[2:]] == list(METHODS)
+    assert [row.split("|")[1].strip() for row in table[2:]] == list(COMPARED)
     rows = list(csv.reader((ev / "table.csv").read_text().splitlines()))
-    assert [r[0] for r in rows[1:]] == list(METHODS)
+    assert [r[0] for r in rows[1:]] == list(COMPARED)
     tex = (ev / "table.tex").read_text()
-    assert tex.startswith(r"\begin{tabular}") and tex.count(r"\\") == len(METHODS) + 2
+    assert tex.startswith(r"\begin{tabular}") and tex.count(r"\\") == len(COMPARED) + 2
     for png in ("completion_time.png", "success_rate.png"):
         assert (ev / png).read_bytes()[:4] == b"\x89PNG"
     report = (ev / "report.md").read_text()
@@ -63,16 +67,24 @@ def test_every_output_exists_and_parses(demo):
     peg = results["results"]["peg_insert"]
     assert peg["ours"]["mean_abs_a_minus_a_tele"] > 0.0  # the assisted path ran its actor
     assert peg["factr"]["mean_abs_a_minus_a_tele"] == 0.0 and peg["factr"]["mean_g"] == 0.0
-    assert np.isnan(results["results"]["peg_insert"]["vr"]["operator_effort"])
+    assert results["results"]["peg_insert"]["vr"]["operator_effort"] is None  # nothing held
+    assert results["results"]["peg_insert"]["factr"]["operator_effort"] > 0
 
 
 def test_evaluation_resumes_without_rerunning(demo):
     out, _ = demo
-    config = EvalConfig(TASKS, METHODS, 2, models=out / "models", out=out / "evaluate", workers=1)
+    config = EvalConfig(
+        tasks=TASKS,
+        methods=COMPARED,
+        trials=2,
+        models=out / "models",
+        out=out / "evaluate",
+        workers=1,
+    )
     log = out / "evaluate" / "trials.jsonl"
     before = log.read_text()
     again = evaluate(config, progress=False)
-    assert log.read_text() == before and len(again) == len(TASKS) * len(METHODS) * 2
+    assert log.read_text() == before and len(again) == len(TASKS) * len(COMPARED) * 2
 
 
 def test_same_trial_index_same_operator_and_start_for_every_method(demo):
@@ -92,8 +104,19 @@ def test_same_trial_index_same_operator_and_start_for_every_method(demo):
     assert episodes[0].operator == episodes[1].operator == episodes[2].operator
 
 
-def test_assisted_methods_need_models():
-    with pytest.raises(ValueError, match="need --models"):
-        EvalConfig(TASKS, ("factr", "ours"), 2)
-    with pytest.raises(KeyError):
-        EvalConfig(("laundry",), ("factr",), 2)
+def test_assisted_methods_need_models(tmp_path):
+    config = EvalConfig(tasks=TASKS, methods=("factr", "ours"), trials=2, out=tmp_path / "ev")
+    with pytest.raises(ConfigError, match="needs --models"):
+        evaluate(config, progress=False)
+    assert not (tmp_path / "ev").exists()  # refused before anything was written
+    with pytest.raises(UnknownNameError, match="unknown task 'laundry'; expected one of"):
+        EvalConfig(tasks=("laundry",), methods=("factr",))
+
+
+def _strict_json(text: str):
+    """JSON as a strict parser reads it: NaN and Infinity are not JSON."""
+
+    def refuse(constant: str):
+        raise ValueError(f"not JSON: {constant}")
+
+    return json.loads(text, parse_constant=refuse)

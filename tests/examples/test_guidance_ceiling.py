@@ -4,10 +4,16 @@ speed it states, and a trial runs end to end."""
 import numpy as np
 import pytest
 
-from teleguide.data.schema import action_slices, episode_frames
+from teleguide.data.schema import action_slices
+from teleguide.diagnostics.approach import (
+    follower_joints,
+    goal_error,
+    lateral_jacobians,
+    lateral_velocity,
+)
 from teleguide.learn.export import NumpyModel
 from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.approach import follower_joints, goal_error, lateral_jacobians, lateral_velocity
+from teleguide.sim.episode import episode_frames
 from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from teleguide.errors import ConfigError
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.cql import CQL, ActorLosses, CriticLosses
 from teleguide.learn.networks import Model
@@ -97,5 +98,5 @@ def test_bad_configs_are_rejected():
         {"polyak": 1.0},
         {"heldout_fraction": 0.0},
     ):
-        with pytest.raises(ValueError):
+        with pytest.raises(ConfigError):
             LearnConfig(**kwargs)

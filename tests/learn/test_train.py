@@ -11,7 +11,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from teleguide.learn.checkpoint import CheckpointError
+from teleguide.errors import CheckpointError
 from teleguide.learn.cql import CQL
 from teleguide.learn.train import train
 

@@ -5,6 +5,7 @@ import json
 import pytest
 
 from teleguide.data.reader import load_dataset
+from teleguide.errors import TeleguideError
 from teleguide.sim.collect import CollectConfig, collect
 
 
@@ -34,5 +35,5 @@ def test_worker_count_does_not_change_the_result(tmp_path):
 )
 def test_bad_configs_are_rejected(kwargs):
     args = {"task": "peg_insert", **kwargs}
-    with pytest.raises((KeyError, ValueError)):
+    with pytest.raises(TeleguideError):
         CollectConfig(**args)

@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from teleguide.data.lerobot import DatasetError
 from teleguide.data.reader import load_dataset
+from teleguide.errors import DatasetError
 from teleguide.eval.protocol import EvalConfig, evaluate
 from teleguide.sim import collect as collect_module
 from teleguide.sim import provenance

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from teleguide.sim.operator import sample_operator
-from teleguide.sim.rollout import BASELINE_METHODS, episode_rngs, run_episode
+from teleguide.sim.rollout import episode_rngs, run_episode
+from teleguide.teleop.registry import BASELINES
 
 
 def test_same_seed_same_outcome_and_trajectory():
@@ -22,7 +23,7 @@ def test_different_seeds_differ():
     assert not np.array_equal(a.frames["environment_state"][0], b.frames["environment_state"][0])
 
 
-@pytest.mark.parametrize("method", BASELINE_METHODS)
+@pytest.mark.parametrize("method", BASELINES)
 def test_every_method_gets_the_same_operator_and_initial_state(method):
     reference = run_episode("box_open", "factr", "mixed", seed=5)
     episode = run_episode("box_open", method, "mixed", seed=5)

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from conftest import assert_finite_state, warnings_raised
-from teleguide.sim.scene import SIDES, build_follower_scene, build_leader_scene
+from teleguide.arms import SIDES
+from teleguide.sim.scene import build_follower_scene, build_leader_scene
 
 
 def _step_random(model, data, seconds, seed, hold=0.1):

@@ -4,11 +4,11 @@ episode and a collection."""
 import numpy as np
 import pytest
 
-from teleguide.data.lerobot import DatasetError
+from teleguide.arms import SIDES
 from teleguide.data.reader import load_dataset
+from teleguide.errors import ConfigError, DatasetError
 from teleguide.sim.collect import CollectConfig, collect
 from teleguide.sim.rollout import episode_rngs, run_episode
-from teleguide.teleop.interfaces import SIDES
 from teleguide.teleop.methods import ExplorationConfig, Exploring, TeleopMethod
 
 
@@ -60,7 +60,7 @@ def test_exploration_torque_follows_its_seed_and_keeps_the_base_method():
 
 @pytest.mark.parametrize("kwargs", [{"std": -0.1}, {"cutoff_hz": 0.0}, {"limit": 0.0}])
 def test_bad_exploration_settings_are_rejected(kwargs):
-    with pytest.raises(ValueError):
+    with pytest.raises(ConfigError):
         ExplorationConfig(**kwargs)
 
 
@@ -75,7 +75,7 @@ def test_an_explored_episode_differs_records_its_torque_and_keeps_the_operator()
     n = min(len(plain.frames["timestamp"]), len(pushed.frames["timestamp"]))
     key = "leader_torque.left_joint.effort"
     assert not np.allclose(plain.frames[key][:n], pushed.frames[key][:n])
-    with pytest.raises(ValueError, match="no leader"):
+    with pytest.raises(ConfigError, match="no leader"):
         run_episode("peg_insert", "vr", "intermediate", 7, exploration=ExplorationConfig(0.1))
 
 
@@ -91,7 +91,7 @@ def test_a_collection_keeps_one_exploration_level(tmp_path):
     same = CollectConfig("peg_insert", episodes=2, seed=20, out=tmp_path, explore_std=0.1)
     assert collect(same, False)["episodes"] == 2  # the same setting resumes
     assert {e["exploration_std"] for e in load_dataset(tmp_path).episodes} == {0.1}
-    with pytest.raises(ValueError):
+    with pytest.raises(ConfigError):
         CollectConfig("peg_insert", explore_std=-1.0)
 
 

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from teleguide.errors import ConfigError
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.sim.backend import make_sim_session
 
@@ -32,5 +33,5 @@ def test_partial_compensation_lets_it_sag():
 
 
 def test_gain_must_be_valid():
-    with pytest.raises(ValueError):
+    with pytest.raises(ConfigError):
         make_sim_session("gello", gravity_gain=float("nan"))

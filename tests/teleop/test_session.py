@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from teleguide.errors import ConfigError
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.sim.backend import make_sim_session
 from teleguide.teleop.session import SessionConfig
@@ -91,12 +92,12 @@ def test_force_feedback_filter_attenuates_a_one_tick_impulse():
 
 
 def test_unknown_method_is_a_clear_error():
-    with pytest.raises(KeyError, match="unknown method"):
+    with pytest.raises(KeyError, match="unknown leader law 'telepathy'; expected one of passive"):
         make_sim_session("telepathy")
 
 
 def test_policy_period_must_be_a_multiple_of_the_servo_period():
-    with pytest.raises(ValueError, match="multiple"):
+    with pytest.raises(ConfigError, match="multiple"):
         SessionConfig(servo_dt=0.002, policy_dt=0.005)
 
 

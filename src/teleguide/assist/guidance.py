@@ -25,8 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-SIDES = ("left", "right")
-N_JOINTS = 7
+from teleguide.arms import N_JOINTS, SIDES
+from teleguide.assist.model import AssistModel
+from teleguide.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -52,13 +53,19 @@ class GuidanceConfig:
 
     def __post_init__(self) -> None:
         if not 0 <= self.K_min <= self.K_max or self.D_0 < 0:
-            raise ValueError("need 0 <= K_min <= K_max and D_0 >= 0")
+            raise ConfigError(
+                f"GuidanceConfig needs 0 <= K_min <= K_max and D_0 >= 0; got K_min {self.K_min}, "
+                f"K_max {self.K_max}, D_0 {self.D_0}"
+            )
         if not (self.tau_max > 0 and self.tau_rate > 0 and self.dq_max > 0):
-            raise ValueError("tau_max, tau_rate and dq_max must be > 0")
+            raise ConfigError(
+                f"GuidanceConfig.tau_max, tau_rate and dq_max must be > 0; got {self.tau_max}, "
+                f"{self.tau_rate}, {self.dq_max}"
+            )
         if not (self.dt_pi > 0 and self.dt_s > 0 and self.watchdog_periods > 0):
-            raise ValueError("periods must be > 0")
+            raise ConfigError("GuidanceConfig.dt_pi, dt_s and watchdog_periods must be > 0")
         if self.fixed_g is not None and not 0 <= self.fixed_g <= 1:
-            raise ValueError("fixed_g must be in [0, 1]")
+            raise ConfigError(f"GuidanceConfig.fixed_g must be in [0, 1]; got {self.fixed_g}")
 
 
 @dataclass
@@ -82,9 +89,8 @@ def intensity(q_norm: float, tau_g: float, kappa: float) -> float:
 
 
 class Guidance:
-    """Both arms' guidance from one model (anything with ``score(s, a)`` and ``act(s)``
-    in NumPy that clips its inputs to the training range, as
-    :class:`teleguide.learn.export.NumpyModel` does; None gives no guidance).
+    """Both arms' guidance from one model (an :class:`AssistModel`, as
+    :class:`teleguide.learn.export.NumpyModel` is; None gives no guidance).
 
     ``action_slices[side]`` picks that arm's joint-velocity entries of the action, and
     ``leader_gains[side]`` is the diagonal of that arm's coupling ``S``.
@@ -92,7 +98,7 @@ class Guidance:
 
     def __init__(
         self,
-        model,
+        model: AssistModel | None,
         config: GuidanceConfig,
         action_slices: Mapping[str, slice],
         leader_gains: Mapping[str, np.ndarray],
@@ -105,7 +111,7 @@ class Guidance:
         )
         gains = np.concatenate([np.asarray(leader_gains[s], dtype=float) for s in SIDES])
         self._step_gain = config.dt_pi / gains
-        cal = getattr(model, "calibration", None)
+        cal = None if model is None else model.calibration
         self.tau_g = (
             config.tau_g if config.tau_g is not None else (cal.tau if cal is not None else 0.5)
         )
@@ -130,14 +136,10 @@ class Guidance:
             self.faults += 1
             self.output = out  # g = 0, dq_des = 0
             return out
-        # The model clips its inputs to the training range; one fused pass when it can.
-        if hasattr(self.model, "evaluate"):
-            q, _, a_assist = self.model.evaluate(s[None], a[None], failure=False)
-        else:
-            q, _ = self.model.score(s[None], a[None])
-            a_assist = self.model.act(s[None])
+        # The model clips its inputs to the training range; one fused pass.
+        q, _, a_assist = self.model.evaluate(s[None], a[None], failure=False)
         a_assist = np.asarray(a_assist, dtype=float)[0]
-        calibration = getattr(self.model, "calibration", None)
+        calibration = self.model.calibration
         q_raw = float(q[0])  # checked raw: normalising would clip an infinite score to 1
         q_norm = q_raw if calibration is None else float(calibration.normalise(q_raw))
         if not (math.isfinite(q_raw) and math.isfinite(q_norm) and np.isfinite(a_assist).all()):

@@ -50,13 +50,13 @@ def run_pipeline(config: PipelineConfig, progress: bool = True) -> dict:
         print(f"[collect] {task}: {config.episodes} episodes, mixed operators, factr", flush=True)
         collect(
             CollectConfig(
-                task,
-                "factr",
-                config.episodes,
-                "mixed",
-                config.seed + 10_000 * i,
-                out / "data" / task,
-                config.workers,
+                task=task,
+                method="factr",
+                episodes=config.episodes,
+                operators="mixed",
+                seed=config.seed + 10_000 * i,
+                out=out / "data" / task,
+                workers=config.workers,
             ),
             progress=progress,
         )
@@ -75,9 +75,9 @@ def run_pipeline(config: PipelineConfig, progress: bool = True) -> dict:
             flush=True,
         )
     evaluation = EvalConfig(
-        tuple(config.tasks),
-        tuple(config.methods),
-        config.trials,
+        tasks=tuple(config.tasks),
+        methods=tuple(config.methods),
+        trials=config.trials,
         models=out / "models",
         out=out / "evaluate",
         workers=config.workers,

@@ -5,11 +5,13 @@ with seed ``seed + i``) and the same initial state under every method, so method
 compared on equal footing. Evaluation seeds start far from collection seeds (collection
 uses small seeds by default), so evaluation operators are held out. Each finished trial
 is appended to ``trials.jsonl``; running again resumes, skipping finished trials that
-match this run in seed, skill, model and simulation code (others run again).
+match this run in seed, skill, model, guidance setting and simulation code (others run
+again).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import multiprocessing as mp
 from dataclasses import asdict, dataclass, replace
@@ -18,10 +20,16 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from teleguide.assist.guidance import GuidanceConfig
 from teleguide.data.schema import action_slices
+from teleguide.errors import CheckpointError, ConfigError, check_name
+from teleguide.learn.export import NumpyModel
+from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
-from teleguide.sim.rollout import ASSIST_METHODS, METHODS, run_episode
+from teleguide.sim.rollout import run_episode
 from teleguide.sim.tasks import TASKS
+from teleguide.strict_json import dumps
+from teleguide.teleop.registry import METHODS, get_method
 
 EVAL_SEED = 100_000  # operators and initial states disjoint from collections
 
@@ -30,37 +38,50 @@ EVAL_SEED = 100_000  # operators and initial states disjoint from collections
 class EvalConfig:
     """What to evaluate and where."""
 
-    tasks: tuple[str, ...]
-    methods: tuple[str, ...] = ("human", "gello", "vr", "factr", "ours")
-    trials: int = 10
-    models: Path | None = None  # MODELS/<task>/ (and <task>_no_cql/, <task>_no_aux/)
-    seed: int = EVAL_SEED
-    skills: tuple[str, ...] = ("intermediate", "novice")
+    tasks: tuple[str, ...] = ("pen_uncap", "cup_handover")  # tasks of the registry
+    methods: tuple[str, ...] = ("human", "gello", "vr", "factr", "ours")  # of the registry
+    trials: int = 10  # per task and method; trial i is the same for every method
+    # Checkpoints of the assisted methods: MODELS/<task>/ (and <task>_no_cql/, ...).
+    models: Path | None = None
+    seed: int = EVAL_SEED  # trial i's operator and initial state come from seed + i
+    skills: tuple[str, ...] = ("intermediate", "novice")  # trial i: skills[i % len]
     out: Path = Path("runs/evaluate")
-    workers: int = 2
+    workers: int = 2  # processes
+    guidance: GuidanceConfig = GuidanceConfig()  # Algorithm 2's gains for assisted methods
 
     def __post_init__(self) -> None:
         for task in self.tasks:
-            if task not in TASKS:
-                raise KeyError(f"unknown task {task!r}; expected one of {sorted(TASKS)}")
+            check_name("task", task, TASKS)
         for method in self.methods:
-            if method not in METHODS:
-                raise KeyError(f"unknown method {method!r}; expected one of {METHODS}")
-        if self.trials < 1 or self.workers < 1 or not self.skills:
-            raise ValueError("trials and workers must be >= 1, and skills non-empty")
-        assisted = [m for m in self.methods if m in ASSIST_METHODS]
-        if assisted and self.models is None:
-            raise ValueError(f"methods {assisted} need --models (trained checkpoints)")
+            check_name("method", method, METHODS)
+        for skill in self.skills:
+            check_name("skill", skill, SKILLS)
+        if not (self.tasks and self.methods and self.skills):
+            raise ConfigError("EvalConfig needs at least one task, method and skill")
+        if self.trials < 1 or self.workers < 1:
+            raise ConfigError(
+                f"EvalConfig.trials and workers must be >= 1; got {self.trials}, {self.workers}"
+            )
 
     def model_for(self, task: str, method: str) -> Path | None:
         """The checkpoint an assisted method uses on a task (None for the baselines)."""
-        if method not in ASSIST_METHODS or self.models is None:
+        spec = get_method(method)
+        if not spec.needs_model:
             return None
-        variant = {"ours_no_cql": "_no_cql", "ours_no_aux": "_no_aux"}.get(method, "")
-        path = Path(self.models) / f"{task}{variant}"
-        if not (path / "model.safetensors").exists():
-            raise FileNotFoundError(f"{method} on {task} needs a checkpoint at {path}")
+        if self.models is None:
+            raise ConfigError(f"method {method} needs --models (a folder of checkpoints)")
+        path = Path(self.models) / f"{task}{spec.model_variant}"
+        if not (path / "model.safetensors").is_file():
+            raise CheckpointError(f"{path}: no model.safetensors ({method} on {task} needs it)")
         return path
+
+    def guidance_id(self, method: str) -> str:
+        """What a finished trial of ``method`` records of the guidance setting ("" for
+        the methods without assistance, which it cannot change)."""
+        if not get_method(method).needs_model:
+            return ""
+        text = json.dumps(asdict(self.guidance), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 @dataclass(frozen=True)
@@ -79,26 +100,48 @@ class TrialRecord:
     mean_g: float  # mean guidance intensity (0 for the baselines)
     frac_g_above_0_5: float
     mean_abs_a_minus_a_tele: float  # actor's departure from the operator, rad/s
-    operator_effort: float  # integral of |tau_hand|^2, Nm^2 s (NaN without a leader)
+    operator_effort: float | None  # integral of |tau_hand|^2, Nm^2 s (None without a leader)
     model: str = ""  # fingerprint of the checkpoint ("" for none)
     code: str = ""  # fingerprint of the simulation code that ran it
+    guidance: str = ""  # fingerprint of the guidance setting ("" without assistance)
 
     @property
     def key(self) -> str:
         """What a resumed run matches a finished trial by."""
         return _job_key(
-            self.task, self.method, self.trial, self.skill, self.seed, self.model, self.code
+            self.task,
+            self.method,
+            self.trial,
+            self.skill,
+            self.seed,
+            self.model,
+            self.guidance,
+            self.code,
         )
 
 
-def _job_key(*parts) -> str:
+def _job_key(*parts: object) -> str:
     return "/".join(map(str, parts))
 
 
-def run_trial(job: tuple[str, str, int, str, int, str | None]) -> TrialRecord:
+@dataclass(frozen=True)
+class TrialJob:
+    """One trial to run, as a worker process receives it."""
+
+    task: str
+    method: str
+    trial: int
+    skill: str
+    seed: int
+    model: str | None
+    guidance: GuidanceConfig
+
+
+def run_trial(job: TrialJob) -> TrialRecord:
     """Run one trial (in a worker process)."""
-    task, method, trial, skill, seed, model = job
-    episode = run_episode(task, method, skill, seed, model=model)
+    episode = run_episode(
+        job.task, job.method, job.skill, job.seed, model=job.model, guidance=job.guidance
+    )
     f = episode.frames
     if "assist.g" in f:
         g = f["assist.g"]
@@ -110,27 +153,24 @@ def run_trial(job: tuple[str, str, int, str, int, str | None]) -> TrialRecord:
     else:
         mean_g = above = departure = 0.0
     return TrialRecord(
-        task,
-        method,
-        trial,
-        skill,
-        seed,
-        episode.outcome.success,
-        episode.outcome.cause,
-        float(episode.outcome.time),
-        episode.outcome.cause.startswith("estop"),
-        mean_g,
-        above,
-        departure,
-        float(episode.operator_effort),
+        task=job.task,
+        method=job.method,
+        trial=job.trial,
+        skill=job.skill,
+        seed=job.seed,
+        success=episode.outcome.success,
+        cause=episode.outcome.cause,
+        time_s=float(episode.outcome.time),
+        estop=episode.outcome.cause.startswith("estop"),
+        mean_g=mean_g,
+        frac_g_above_0_5=above,
+        mean_abs_a_minus_a_tele=departure,
+        operator_effort=episode.operator_effort,
     )
 
 
-def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
-    """Run (or finish) every trial; returns all of them, in task, method, trial order."""
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
-    log = out / "trials.jsonl"
+def _finished(log: Path) -> dict[str, TrialRecord]:
+    """The trials already in ``trials.jsonl``, by key."""
     done: dict[str, TrialRecord] = {}
     if log.exists():
         for line in log.read_text().splitlines():
@@ -139,28 +179,46 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
             except (json.JSONDecodeError, TypeError):
                 continue  # a line cut short by a killed run: that trial runs again
             done[record.key] = record
+    return done
+
+
+def _models(config: EvalConfig) -> dict[tuple[str, str], Path | None]:
+    """Each (task, method)'s checkpoint, each loaded once here, so that a missing or
+    corrupt one is refused, naming its file, before anything runs or is written."""
+    models = {(t, m): config.model_for(t, m) for t in config.tasks for m in config.methods}
+    for path in {p for p in models.values() if p is not None}:
+        NumpyModel.load(path)
+    return models
+
+
+def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
+    """Run (or finish) every trial; returns all of them, in task, method, trial order."""
+    models = _models(config)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "trials.jsonl"
+    done = _finished(log)
     code = code_fingerprint()
-    wanted, model_ids, jobs = [], {}, []
-    for task in config.tasks:
-        for method in config.methods:
-            model = config.model_for(task, method)
-            model_ids[task, method] = model_fingerprint(model)
-            for i in range(config.trials):
-                skill = config.skills[i % len(config.skills)]
-                model_id = model_ids[task, method]
-                key = _job_key(task, method, i, skill, config.seed + i, model_id, code)
-                wanted.append(key)
-                if key not in done:
-                    jobs.append(
-                        (
-                            task,
-                            method,
-                            i,
-                            skill,
-                            config.seed + i,
-                            None if model is None else str(model),
-                        )
-                    )
+    wanted: list[str] = []
+    jobs: list[TrialJob] = []
+    made_by: dict[tuple[str, str], tuple[str, str]] = {}  # (task, method) -> (model, guidance)
+    for (task, method), model in models.items():
+        made_by[task, method] = (model_fingerprint(model), config.guidance_id(method))
+        for i in range(config.trials):
+            skill, seed = config.skills[i % len(config.skills)], config.seed + i
+            key = _job_key(task, method, i, skill, seed, *made_by[task, method], code)
+            wanted.append(key)
+            if key not in done:
+                job = TrialJob(
+                    task=task,
+                    method=method,
+                    trial=i,
+                    skill=skill,
+                    seed=seed,
+                    model=None if model is None else str(model),
+                    guidance=config.guidance,
+                )
+                jobs.append(job)
     total = len(config.tasks) * len(config.methods) * config.trials
     bar = tqdm(total=total, initial=total - len(jobs), desc="evaluate", disable=not progress)
     pool = (
@@ -172,8 +230,9 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
     try:
         with open(log, "a") as f:
             for record in results:
-                record = replace(record, model=model_ids[record.task, record.method], code=code)
-                f.write(json.dumps(asdict(record)) + "\n")
+                model_id, guidance_id = made_by[record.task, record.method]
+                record = replace(record, model=model_id, guidance=guidance_id, code=code)
+                f.write(dumps(asdict(record)) + "\n")
                 f.flush()
                 done[record.key] = record
                 bar.update()

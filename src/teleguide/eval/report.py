@@ -13,11 +13,18 @@ from pathlib import Path
 import numpy as np
 
 from teleguide.eval.protocol import EvalConfig, TrialRecord
+from teleguide.strict_json import dumps
 
 
-def _mean(values: list[float]) -> float:
-    values = [v for v in values if np.isfinite(v)]
-    return float(np.mean(values)) if values else float("nan")
+def _mean(values: list[float | None]) -> float:
+    """Mean of the finite values (NaN when none: written as null in results.json)."""
+    finite = [v for v in values if v is not None and np.isfinite(v)]
+    return float(np.mean(finite)) if finite else float("nan")
+
+
+def _number(value: float | None, digits: int) -> str:
+    """A metric as text; a missing one (null in JSON, NaN in memory) reads ``nan``."""
+    return f"{float('nan') if value is None else value:.{digits}f}"
 
 
 def aggregate(trials: list[TrialRecord]) -> dict:
@@ -158,7 +165,7 @@ def write_report(config: EvalConfig, trials: list[TrialRecord]) -> dict:
     tasks, methods = list(config.tasks), list(config.methods)
     data = aggregate(trials)
     results = data["results"]
-    (out / "results.json").write_text(json.dumps(data, indent=2) + "\n")
+    (out / "results.json").write_text(dumps(data, indent=2) + "\n")
     table = markdown_table(results, tasks, methods)
     (out / "table.md").write_text(table + "\n")
     (out / "table.csv").write_text(csv_table(results, tasks, methods))
@@ -203,9 +210,15 @@ def write_report(config: EvalConfig, trials: list[TrialRecord]) -> dict:
         ]
         for path in sorted(Path(config.models).glob("*/metrics.json")):
             m = json.loads(path.read_text())
-            lines.append(
-                f"| {path.parent.name} | {m['auroc_q']:.3f} | {m['auroc_aux']:.3f} | "
-                f"{m['lead_time_median_s']:.2f} | {m['false_alarm_rate']:.2f} |"
-            )
+            cells = [
+                _number(m[k], digits)
+                for k, digits in (
+                    ("auroc_q", 3),
+                    ("auroc_aux", 3),
+                    ("lead_time_median_s", 2),
+                    ("false_alarm_rate", 2),
+                )
+            ]
+            lines.append(f"| {path.parent.name} | {' | '.join(cells)} |")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return data

@@ -6,6 +6,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from teleguide.errors import CheckpointError
+
 
 @dataclass(frozen=True)
 class Calibration:
@@ -32,9 +34,11 @@ class Calibration:
         try:
             cal = cls(float(data["q_min"]), float(data["q_max"]), float(data["tau"]))
         except (KeyError, TypeError, ValueError) as error:
-            raise ValueError(f"calibration needs numbers q_min, q_max, tau ({error})") from None
+            raise CheckpointError(
+                f"calibration needs numbers q_min, q_max, tau ({error})"
+            ) from None
         if not (np.isfinite([cal.q_min, cal.q_max, cal.tau]).all() and cal.q_max > cal.q_min):
-            raise ValueError(f"calibration is not usable: {cal}")
+            raise CheckpointError(f"calibration is not usable: {cal}")
         return cal
 
 

@@ -19,14 +19,11 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from teleguide.data.lerobot import write_atomic, write_json
+from teleguide.errors import CheckpointError
 from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.cql import CQL
 from teleguide.learn.networks import Model
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that does not match what it claims to hold."""
 
 
 def versions() -> dict[str, str]:
@@ -43,7 +40,13 @@ def versions() -> dict[str, str]:
 def build_model(info: dict) -> Model:
     """A model shaped as ``config.json`` describes."""
     learn = info["learn"]
-    return Model(info["obs_dim"], info["act_dim"], learn["hidden"], learn["depth"], info["q_bound"])
+    return Model(
+        obs_dim=info["obs_dim"],
+        act_dim=info["act_dim"],
+        hidden=learn["hidden"],
+        depth=learn["depth"],
+        q_bound=info["q_bound"],
+    )
 
 
 def _save_tensors(path: Path, tensors: dict[str, torch.Tensor]) -> None:

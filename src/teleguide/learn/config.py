@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from teleguide.errors import ConfigError
+
 
 @dataclass(frozen=True)
 class LearnConfig:
@@ -54,18 +56,24 @@ class LearnConfig:
     bf16: bool = False  # bfloat16 autocast of the updates (calibration stays float32)
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.gamma < 1.0:
-            raise ValueError("gamma must be in (0, 1)")
-        if min(self.hidden, self.depth, self.batch_size, self.horizon, self.steps) < 1:
-            raise ValueError("hidden, depth, batch_size, horizon and steps must be >= 1")
-        if self.alpha < 0 or self.lambda_fail < 0 or self.lambda_anchor < 0 or self.beta < 0:
-            raise ValueError("loss weights must be >= 0")
-        if self.n_uniform + self.n_perturbed < 1:
-            raise ValueError("the log-sum-exp needs at least one sampled action")
-        if not 0.0 <= self.polyak < 1.0:
-            raise ValueError("polyak must be in [0, 1)")
-        if not 0.0 < self.heldout_fraction < 1.0:
-            raise ValueError("heldout_fraction must be in (0, 1)")
+        def need(ok: bool, field: str, rule: str) -> None:
+            if not ok:
+                raise ConfigError(f"LearnConfig.{field} must be {rule}; got {getattr(self, field)}")
+
+        need(0.0 < self.gamma < 1.0, "gamma", "in (0, 1)")
+        for name in ("hidden", "depth", "batch_size", "horizon", "steps", "log_every"):
+            need(getattr(self, name) >= 1, name, ">= 1")
+        for name in ("alpha", "lambda_fail", "lambda_anchor", "beta", "perturb_std"):
+            need(getattr(self, name) >= 0, name, ">= 0")
+        need(
+            self.n_uniform >= 0 and self.n_uniform + self.n_perturbed >= 1,
+            "n_uniform",
+            ">= 0, with n_uniform + n_perturbed >= 1 (the log-sum-exp needs a sample)",
+        )
+        need(self.n_perturbed >= 0, "n_perturbed", ">= 0")
+        need(0.0 <= self.polyak < 1.0, "polyak", "in [0, 1)")
+        need(0.0 < self.heldout_fraction < 1.0, "heldout_fraction", "in (0, 1)")
+        need(self.device in ("cpu", "cuda"), "device", "cpu or cuda")
 
     @property
     def q_bound(self) -> float:

@@ -12,7 +12,21 @@ from pathlib import Path
 import numpy as np
 from safetensors.numpy import load_file
 
+from teleguide.errors import CheckpointError
 from teleguide.learn.calibration import Calibration
+
+
+def _read_json(path: Path) -> dict:
+    """A checkpoint's JSON file, or a :class:`CheckpointError` naming it."""
+    try:
+        value = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: file is missing") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise CheckpointError(f"{path}: not valid JSON ({error})") from None
+    if not isinstance(value, dict):
+        raise CheckpointError(f"{path}: expected a JSON object")
+    return value
 
 
 def _layers(weights: dict[str, np.ndarray], prefix: str) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -76,11 +90,23 @@ class NumpyModel:
     def load(cls, directory: Path | str) -> NumpyModel:
         """From a checkpoint directory written by :func:`teleguide.learn.checkpoint.save`."""
         directory = Path(directory)
-        config = json.loads((directory / "config.json").read_text())
-        calibration = Calibration.from_dict(
-            json.loads((directory / "calibration.json").read_text())
-        )
-        return cls(load_file(directory / "model.safetensors"), config["q_bound"], calibration)
+        config = _read_json(directory / "config.json")
+        calibration_path = directory / "calibration.json"
+        try:
+            calibration = Calibration.from_dict(_read_json(calibration_path))
+        except CheckpointError as error:
+            raise CheckpointError(f"{calibration_path}: {error}") from None
+        weights_path = directory / "model.safetensors"
+        try:
+            weights = load_file(weights_path)
+        except Exception as error:  # safetensors raises its own error types
+            raise CheckpointError(f"{weights_path}: unreadable safetensors ({error})") from None
+        try:
+            return cls(weights, float(config["q_bound"]), calibration)
+        except (KeyError, IndexError, ValueError, TypeError) as error:
+            raise CheckpointError(
+                f"{weights_path}: not the tensors of a teleguide model ({error!r})"
+            ) from None
 
     def _inputs(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:
         """``[s, a]`` clipped to the training range, ``s`` standardised and ``a`` in
@@ -126,6 +152,8 @@ class NumpyModel:
     def score(self, s: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``min(Q1, Q2)`` and the failure probability for raw ``s`` and ``a``."""
         q, p, _ = self.evaluate(s, a)
+        if p is None:  # evaluate computes it whenever failure=True, as here
+            raise RuntimeError("evaluate(failure=True) returned no failure probability")
         return q, p
 
     def act(self, s: np.ndarray) -> np.ndarray:

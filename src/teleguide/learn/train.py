@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import csv
 import importlib.util
-import json
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,12 +19,14 @@ from tqdm import tqdm
 
 from teleguide.data.reader import Dataset, load_dataset
 from teleguide.data.transitions import Transitions, build_transitions
+from teleguide.errors import ConfigError
 from teleguide.learn import checkpoint
 from teleguide.learn.calibration import Calibration, calibrate
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.cql import CQL
 from teleguide.learn.metrics import plot_scores, warning_quality
 from teleguide.learn.networks import Model
+from teleguide.strict_json import dumps
 
 
 def split_episodes(dataset: Dataset, fraction: float, seed: int) -> tuple[list[int], list[int]]:
@@ -91,9 +92,9 @@ def _logistic_reference(train: Transitions, held: Transitions, seed: int) -> tup
 
     def risk(t: Transitions) -> np.ndarray:
         z = np.concatenate([t.observations, t.actions], 1)
-        z = torch.as_tensor((z - mean) / std, dtype=torch.float32)
+        x = torch.as_tensor((z - mean) / std, dtype=torch.float32)
         with torch.no_grad():
-            return torch.sigmoid(z @ w + b).numpy()
+            return torch.sigmoid(x @ w + b).numpy()
 
     return risk(train), risk(held)
 
@@ -178,24 +179,50 @@ def train(
         torch.set_flush_denormal(False)
 
 
-def _train(dataset_dir, out_dir, config: LearnConfig, labels, progress: bool) -> dict:
+LOSS_COLUMNS = [
+    "step",
+    *(f"critic_{k}" for k in ("total", "bellman", "conservative", "fail", "q_data", "q_sampled")),
+    *(f"actor_{k}" for k in ("total", "q_term", "anchor", "regulariser")),
+]
+
+
+@dataclass
+class _Run:
+    """What a training run is made of, from :func:`_setup` to :func:`_finish`."""
+
+    out: Path
+    dataset: Dataset
+    train_ids: list[int]
+    held_ids: list[int]
+    train_t: Transitions
+    held_t: Transitions
+    model: Model
+    learner: CQL
+    generator: torch.Generator
+    step: int  # updates done (more than 0 when resumed)
+
+
+def _setup(
+    dataset_dir: Path | str, out_dir: Path | str, config: LearnConfig, labels: Path | str | None
+) -> _Run:
+    """Split the episodes, build the transitions and the networks, and resume the
+    training state when ``out/train_state`` holds one of the same settings."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     dataset = load_dataset(dataset_dir, labels=labels)
     train_ids, held_ids = split_episodes(dataset, config.heldout_fraction, config.seed)
     train_t = build_transitions(dataset, config.horizon, episodes=train_ids)
     held_t = build_transitions(dataset, config.horizon, episodes=held_ids)
-
     torch.manual_seed(config.seed)
     device = config.device
     if device.startswith("cuda") and not torch.cuda.is_available():
-        raise SystemExit("--device cuda asked for, but CUDA is not available")
+        raise ConfigError("LearnConfig.device is cuda, but CUDA is not available here")
     model = Model(
-        train_t.observations.shape[1],
-        train_t.actions.shape[1],
-        config.hidden,
-        config.depth,
-        config.q_bound,
+        obs_dim=train_t.observations.shape[1],
+        act_dim=train_t.actions.shape[1],
+        hidden=config.hidden,
+        depth=config.depth,
+        q_bound=config.q_bound,
     ).to(device)
     model.norm.fit(
         torch.as_tensor(train_t.observations, device=device),
@@ -204,46 +231,64 @@ def _train(dataset_dir, out_dir, config: LearnConfig, labels, progress: bool) ->
     learner = CQL(model, config)
     generator = torch.Generator(device=device).manual_seed(config.seed)
     state_dir, step = out / "train_state", 0
-    settings = checkpoint.resume_settings(config)
     if (state_dir / "state.json").exists():
+        settings = checkpoint.resume_settings(config)
         step = checkpoint.load_training_state(state_dir, learner, generator, settings)
-    data = _tensors(train_t, model, device)
+    return _Run(
+        out=out,
+        dataset=dataset,
+        train_ids=train_ids,
+        held_ids=held_ids,
+        train_t=train_t,
+        held_t=held_t,
+        model=model,
+        learner=learner,
+        generator=generator,
+        step=step,
+    )
 
-    log_path = out / "losses.csv"
-    columns = [
-        "step",
-        *(
-            f"critic_{k}"
-            for k in ("total", "bellman", "conservative", "fail", "q_data", "q_sampled")
-        ),
-        *(f"actor_{k}" for k in ("total", "q_term", "anchor", "regulariser")),
-    ]
-    if step == 0 or not log_path.exists():
+
+def _loop(run: _Run, config: LearnConfig, progress: bool) -> None:
+    """The updates from ``run.step`` to ``config.steps``: losses to ``losses.csv`` (and
+    TensorBoard) every ``log_every``, the resumable state every ``save_every``."""
+    data = _tensors(run.train_t, run.model, config.device)
+    log_path, state_dir = run.out / "losses.csv", run.out / "train_state"
+    settings = checkpoint.resume_settings(config)
+    if run.step == 0 or not log_path.exists():
         with open(log_path, "w", newline="") as f:
-            csv.writer(f).writerow(columns)
-    board = _tensorboard(out)
-    bar = tqdm(total=config.steps, initial=step, desc="train", disable=not progress)
-    while step < config.steps:
-        idx = torch.randint(len(train_t), (config.batch_size,), generator=generator, device=device)
-        critic_terms, actor_terms = learner.update({k: v[idx] for k, v in data.items()}, generator)
-        step += 1
+            csv.writer(f).writerow(LOSS_COLUMNS)
+    board = _tensorboard(run.out)
+    bar = tqdm(total=config.steps, initial=run.step, desc="train", disable=not progress)
+    n, device = len(run.train_t), config.device
+    while run.step < config.steps:
+        idx = torch.randint(n, (config.batch_size,), generator=run.generator, device=device)
+        batch = {k: v[idx] for k, v in data.items()}
+        critic_terms, actor_terms = run.learner.update(batch, run.generator)
+        run.step += 1
         bar.update()
-        if step % config.log_every == 0 or step == config.steps:
-            row = [step, *asdict(critic_terms).values(), *asdict(actor_terms).values()]
+        if run.step % config.log_every == 0 or run.step == config.steps:
+            row = [run.step, *asdict(critic_terms).values(), *asdict(actor_terms).values()]
             with open(log_path, "a", newline="") as f:
                 csv.writer(f).writerow(row)
             bar.set_postfix(
                 bellman=f"{critic_terms.bellman:.3f}", cons=f"{critic_terms.conservative:.2f}"
             )
             if board is not None:
-                for name, value in zip(columns[1:], row[1:], strict=True):
-                    board.add_scalar(name, value, step)
-        if step % config.save_every == 0 or step == config.steps:
-            checkpoint.save_training_state(state_dir, learner, step, generator, settings)
+                for name, value in zip(LOSS_COLUMNS[1:], row[1:], strict=True):
+                    board.add_scalar(name, value, run.step)
+        if run.step % config.save_every == 0 or run.step == config.steps:
+            checkpoint.save_training_state(
+                state_dir, run.learner, run.step, run.generator, settings
+            )
     bar.close()
     if board is not None:
         board.close()
 
+
+def _finish(run: _Run, dataset_dir: Path | str, config: LearnConfig) -> dict:
+    """Calibrate on the training scores, save the checkpoint, score the held-out
+    episodes and write ``metrics.json``."""
+    model, train_t = run.model, run.train_t
     model.eval()
     q_train, p_train = scores(model, train_t)
     calibration = calibrate(
@@ -260,19 +305,33 @@ def _train(dataset_dir, out_dir, config: LearnConfig, labels, progress: bool) ->
         dataset={
             "root": str(Path(dataset_dir).resolve()),
             "fingerprint": checkpoint.fingerprint([train_t.observations, train_t.actions]),
-            "episodes": len(dataset.episodes),
-            "train_episodes": train_ids,
-            "heldout_episodes": held_ids,
-            "fps": dataset.fps,
+            "episodes": len(run.dataset.episodes),
+            "train_episodes": run.train_ids,
+            "heldout_episodes": run.held_ids,
+            "fps": run.dataset.fps,
             "observation_keys": ["observation.state", "observation.environment_state"],
             "action_key": "action",
-            "tasks": sorted({str(e.get("task", "")) for e in dataset.episodes}),
+            "tasks": sorted({str(e.get("task", "")) for e in run.dataset.episodes}),
         },
     )
-    checkpoint.save(out, model.cpu(), info, calibration)
-    metrics = evaluate(model, calibration, dataset, train_t, held_t, config, p_train, out)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    checkpoint.save(run.out, model.cpu(), info, calibration)
+    metrics = evaluate(
+        model, calibration, run.dataset, train_t, run.held_t, config, p_train, run.out
+    )
+    (run.out / "metrics.json").write_text(dumps(metrics, indent=2) + "\n")
     return metrics
+
+
+def _train(
+    dataset_dir: Path | str,
+    out_dir: Path | str,
+    config: LearnConfig,
+    labels: Path | str | None,
+    progress: bool,
+) -> dict:
+    run = _setup(dataset_dir, out_dir, config, labels)
+    _loop(run, config, progress)
+    return _finish(run, dataset_dir, config)
 
 
 def _tensorboard(out: Path):

@@ -16,9 +16,10 @@ import mujoco
 import numpy as np
 
 from teleguide._indexing import fast_index
+from teleguide.arms import SIDES
+from teleguide.errors import UnknownNameError
 from teleguide.robot.coupling import JointCoupling
 from teleguide.sim.scene import (
-    SIDES,
     FollowerScene,
     LeaderScene,
     LeaderSceneConfig,
@@ -28,7 +29,7 @@ from teleguide.sim.scene import (
 )
 from teleguide.teleop.gravity import GravityCompensation
 from teleguide.teleop.interfaces import Robot, Teleoperator, check_keys
-from teleguide.teleop.methods import ForceFeedbackConfig, make_method
+from teleguide.teleop.methods import ForceFeedbackConfig, make_leader_law
 from teleguide.teleop.session import Session, SessionConfig
 
 MAX_HAND_TORQUE = 10.0  # Nm; a human wrist and arm on a light leader, never more
@@ -353,7 +354,7 @@ class SimLeaderPair(Teleoperator):
         """The operator's hand on one leader: joint torques (Nm) and trigger squeeze
         (the other hand keeps what it applies)."""
         if side not in SIDES:
-            raise KeyError(f"unknown side {side!r}; expected one of {SIDES}")
+            raise UnknownNameError("side", side, SIDES)
         tau = np.asarray(joint_torque, dtype=float)
         if tau.shape != (self._n[side],):
             raise ValueError(f"hand torque has shape {tau.shape}, expected ({self._n[side]},)")
@@ -402,7 +403,7 @@ def make_sim_session(
     session = Session(
         robot=platform.robot(),
         teleop=platform.teleoperator(),
-        method=make_method(
+        method=make_leader_law(
             method, gravity, platform.couplings, ForceFeedbackConfig(servo_dt=config.servo_dt)
         ),
         couplings=platform.couplings,

@@ -10,8 +10,8 @@ made it, and a folder whose episodes came from other ones is refused rather than
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,26 +19,30 @@ import numpy as np
 from tqdm import tqdm
 
 from teleguide.data.labels import outcome_counts
-from teleguide.data.lerobot import DatasetError
-from teleguide.data.schema import episode_frames, episode_record, features
+from teleguide.data.schema import features
 from teleguide.data.writer import DatasetWriter
+from teleguide.errors import ConfigError, DatasetError, check_name
+from teleguide.sim.episode import Episode, episode_frames, episode_record
+from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
-from teleguide.sim.rollout import ASSIST_METHODS, METHODS, Episode, run_episode
+from teleguide.sim.rollout import run_episode
 from teleguide.sim.tasks import TASKS, get_task
+from teleguide.strict_json import dumps
 from teleguide.teleop.methods import ExplorationConfig
+from teleguide.teleop.registry import METHODS, get_method
 from teleguide.teleop.session import SessionConfig
 
-SKILL_CHOICES = ("expert", "intermediate", "novice", "mixed")
+POPULATIONS = (*SKILLS, "mixed")  # one skill, or a population drawn by seed
 
 
 @dataclass(frozen=True)
 class CollectConfig:
     """What to collect and where."""
 
-    task: str
-    method: str = "factr"
+    task: str  # a task of the registry (``teleguide tasks``)
+    method: str = "factr"  # a method of the registry; assisted ones need ``model``
     episodes: int = 10
-    operators: str = "mixed"  # a skill, or "mixed" for a population drawn by seed
+    operators: str = "mixed"  # a skill (expert, intermediate, novice) or "mixed"
     seed: int = 0
     out: Path = Path("runs/collect")
     workers: int = 1
@@ -53,14 +57,13 @@ class CollectConfig:
         return ExplorationConfig(std=self.explore_std, cutoff_hz=self.explore_hz)
 
     def __post_init__(self) -> None:
-        if self.task not in TASKS:
-            raise KeyError(f"unknown task {self.task!r}; expected one of {sorted(TASKS)}")
-        if self.method not in METHODS:
-            raise KeyError(f"unknown method {self.method!r}; expected one of {METHODS}")
-        if self.operators not in SKILL_CHOICES:
-            raise KeyError(f"unknown operators {self.operators!r}; expected {SKILL_CHOICES}")
+        check_name("task", self.task, TASKS)
+        check_name("method", self.method, METHODS)
+        check_name("operators", self.operators, POPULATIONS)
         if self.episodes < 1 or self.workers < 1:
-            raise ValueError("episodes and workers must be >= 1")
+            raise ConfigError(
+                f"episodes and workers must be >= 1; got {self.episodes} and {self.workers}"
+            )
         _ = self.exploration  # building it checks its values
 
 
@@ -105,7 +108,7 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     out = Path(config.out)
     task = get_task(config.task)
     fps = round(1.0 / SessionConfig().policy_dt)
-    assisted = config.method in ASSIST_METHODS
+    assisted = get_method(config.method).needs_model
     writer = DatasetWriter(out, fps, features(task.feature_names(), assisted=assisted))
     made_by = {"code": code_fingerprint(), "model": model_fingerprint(config.model)}
     # Episodes record their exploration themselves; a folder keeps one setting.
@@ -122,9 +125,9 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
         desc=f"{config.task}/{config.method}",
         disable=not progress,
     )
+    results: Iterator[tuple[dict[str, np.ndarray], dict]]
     if config.workers == 1 or len(jobs) <= 1:
-        results = map(_run, jobs)
-        pool = None
+        results, pool = map(_run, jobs), None
     else:
         pool = mp.get_context("spawn").Pool(min(config.workers, len(jobs)))
         results = pool.imap(_run, jobs)  # in order: the dataset's episodes follow the seeds
@@ -142,5 +145,5 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     summary.update(
         task=config.task, method=config.method, operators=config.operators, seed=config.seed
     )
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "summary.json").write_text(dumps(summary, indent=2) + "\n")
     return summary

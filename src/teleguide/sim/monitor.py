@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from teleguide.sim.scene import SIDES, SceneConfig
+from teleguide.arms import SIDES
+from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks.base import Task
 
 
@@ -150,5 +151,7 @@ class Monitor:
     def _end(
         self, success: bool, cause: str, t: float, event: float | None, detail: str = ""
     ) -> Outcome:
-        self.outcome = Outcome(success, cause, t, event, detail)
+        self.outcome = Outcome(
+            success=success, cause=cause, time=t, event_time=event, detail=detail
+        )
         return self.outcome

@@ -16,10 +16,12 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import mujoco
 import numpy as np
 
+from teleguide.errors import check_name
 from teleguide.robot.coupling import JointCoupling
 from teleguide.robot.kinematics import ArmKinematics
 
@@ -87,10 +89,11 @@ def sample_operator(skill: str, seed: int, spread: float = 0.2) -> OperatorParam
     rng = np.random.default_rng(seed)
     if skill == "mixed":
         skill = str(rng.choice(list(SKILLS)))
-    if skill not in SKILLS:
-        raise KeyError(f"unknown skill {skill!r}; expected one of {[*SKILLS, 'mixed']}")
+    check_name("skill", skill, SKILLS)
     base = SKILLS[skill]
-    jitter = {
+    # Any: mypy checks a ``**`` dict's values against every field, ``skill`` (a str)
+    # included, though this one holds only the float fields.
+    jitter: dict[str, Any] = {
         name: float(getattr(base, name) * rng.uniform(1 - spread, 1 + spread))
         for name in OperatorParams.__dataclass_fields__
         if name != "skill"
@@ -213,7 +216,8 @@ class ArmOperator:
         mujoco.mju_mat2Quat(quat1, np.asarray(self._rot(wp), dtype=float).ravel())
         turn = np.zeros(3)
         mujoco.mju_subQuat(turn, quat1, quat0)
-        knots = int(np.clip(np.ceil(max(distance / 0.04, np.linalg.norm(turn) / 0.3)), 1, 10))
+        angle = float(np.linalg.norm(turn))
+        knots = int(np.clip(np.ceil(max(distance / 0.04, angle / 0.3)), 1, 10))
         path, q, quat, mat = [start_l.copy()], q0, np.zeros(4), np.zeros(9)
         for k in range(1, knots + 1):
             s = k / knots
@@ -238,6 +242,8 @@ class ArmOperator:
             return
         self.index += 1
         wp = self.script[self.index]
+        if self.q_int is None:
+            raise RuntimeError("ArmOperator.start must take hold of the leader before update")
         self._path, distance = self._plan(wp, seen, self.q_int.copy())
         self._goal_shift = np.zeros_like(self.q_int)
         self._seg_goal_q = self._path[-1]

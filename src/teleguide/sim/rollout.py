@@ -3,18 +3,21 @@
 Everything random in an episode (initial state, the operator drawn from the
 population, perception noise, tremor, VR jitter) comes from one seed, so the same seed
 gives the same trajectory; and for a given seed the operator and the initial state are
-the same under every method.
+the same under every method. How a method is built comes from its row of
+:data:`teleguide.teleop.registry.METHODS`.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
+from teleguide.arms import SIDES
 from teleguide.assist.guidance import Guidance, GuidanceConfig
+from teleguide.assist.model import AssistModel
 from teleguide.data.schema import (
     ASSIST_FEATURES,
     action_names,
@@ -23,84 +26,30 @@ from teleguide.data.schema import (
     observation_vector,
     state_names,
 )
+from teleguide.errors import CheckpointError, ConfigError
 from teleguide.learn.export import NumpyModel
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
-from teleguide.sim.backend import PlatformConfig, SimPlatform, make_sim_session
+from teleguide.sim.backend import (
+    PlatformConfig,
+    SimFollowerPair,
+    SimLeaderPair,
+    SimPlatform,
+    make_sim_session,
+)
+from teleguide.sim.episode import Episode
 from teleguide.sim.monitor import Monitor, Outcome, SafetyLimits
-from teleguide.sim.operator import ArmOperator, Hands, OperatorParams, sample_operator
-from teleguide.sim.scene import SIDES, SceneConfig, build_follower_scene
+from teleguide.sim.operator import ArmOperator, Hands, sample_operator
+from teleguide.sim.scene import SceneConfig, build_follower_scene
 from teleguide.sim.tasks import get_task
 from teleguide.sim.tasks.base import DOWN_Y, Task
 from teleguide.teleop.intent import IntentTeleoperator, VRConfig
-from teleguide.teleop.methods import (
-    Blend,
-    ExplorationConfig,
-    Exploring,
-    Guided,
-    TeleopMethod,
-)
-from teleguide.teleop.session import Session, SessionConfig
+from teleguide.teleop.methods import Blend, ExplorationConfig, Exploring, Guided, TeleopMethod
+from teleguide.teleop.registry import MethodSpec, get_method
+from teleguide.teleop.session import Frame, Session, SessionConfig
 
-LEADER_METHODS = ("gello", "factr")
-INTENT_METHODS = ("human", "vr")
-BASELINE_METHODS = ("human", "gello", "vr", "factr")
-# Assisted methods: the base leader method under them, and the fixed intensity if any.
-# ours_no_cql and ours_no_aux are ours with a model trained with alpha = 0 or
-# lambda_fail = 0: which model is the caller's choice.
-ASSIST_METHODS = {
-    "ours": ("factr", None),
-    "ours_no_cql": ("factr", None),
-    "ours_no_aux": ("factr", None),
-    "ours_const_g": ("factr", 0.5),
-    "ours_no_ff": ("gello", None),
-    "blend": ("factr", None),
-}
-METHODS = BASELINE_METHODS + tuple(ASSIST_METHODS)
 OBSERVE_PERIOD = 0.02  # s, the operator's eyes (a 50 Hz camera feed)
 TRIGGER_SQUEEZE = 0.2  # Nm on the trigger for a full squeeze
-
-
-@dataclass
-class Episode:
-    """A finished episode: identity, outcome, and its frames at the policy rate."""
-
-    task: str
-    method: str
-    skill: str
-    seed: int
-    operator: OperatorParams
-    outcome: Outcome
-    frames: dict[str, np.ndarray] = field(repr=False)  # key -> (T, ...) arrays
-    # Integral of |tau_hand|^2 over the episode (Nm^2 s), a workload proxy; NaN for the
-    # methods without a leader (nothing is held).
-    operator_effort: float = float("nan")
-    exploration: ExplorationConfig = ExplorationConfig()  # torque on the leaders, if any
-
-    def summary(self) -> dict:
-        """JSON-ready identity and outcome."""
-        return {
-            "task": self.task,
-            "method": self.method,
-            "skill": self.skill,
-            "seed": self.seed,
-            "outcome": "success" if self.outcome.success else "failure",
-            "cause": self.outcome.cause,
-            "duration_s": self.outcome.time,
-            "event_time_s": self.outcome.event_time,
-            # Policy frame of the first irreversible event (the label y^(H) is built on it).
-            "event_frame": (
-                None
-                if self.outcome.event_time is None
-                else min(
-                    int(np.searchsorted(self.frames["timestamp"], self.outcome.event_time)),
-                    len(self.frames["timestamp"]) - 1,
-                )
-            ),
-            "detail": self.outcome.detail,
-            "operator": asdict(self.operator),
-            **self.exploration.record(),
-        }
 
 
 _PLATFORMS: dict[str, SimPlatform] = {}  # compiled worlds, reused across episodes
@@ -123,6 +72,144 @@ def episode_rngs(seed: int) -> dict[str, np.random.Generator]:
     return {n: np.random.default_rng(c) for n, c in zip(names, children, strict=True)}
 
 
+class EpisodeRun:
+    """One episode in progress: the platform reset to the seed's initial state, the
+    operator's two hands, the method's session and the monitor, with the two hooks the
+    session loop calls (:meth:`servo_hook` every servo tick, :meth:`policy_hook` every
+    policy tick). :meth:`run` runs it once."""
+
+    def __init__(
+        self,
+        task: Task,
+        spec: MethodSpec,
+        skill: str,
+        seed: int,
+        scene: SceneConfig,
+        limits: SafetyLimits,
+        vr: VRConfig,
+        model: AssistModel | None,
+        guidance: GuidanceConfig,
+        exploration: ExplorationConfig,
+    ) -> None:
+        self.task, self.spec, self.seed, self.exploration = task, spec, seed, exploration
+        platform = self.platform = _platform(task, scene)
+        rngs = episode_rngs(seed)
+        platform.reset()
+        task.randomize(platform.model, platform.data, rngs["init"])
+        mujoco.mj_forward(platform.model, platform.data)
+        platform.contact.update(platform.data)
+        self.params = sample_operator(skill, int(rngs["operator"].integers(2**31)))
+        self.session = _session(platform, spec, vr, rngs["device"], model, guidance)
+        self.guided = self.session.method if isinstance(self.session.method, Guided) else None
+        if exploration.std > 0:
+            config = replace(exploration, servo_dt=platform.dt)
+            self.session.method = Exploring(self.session.method, config, rngs["explore"])
+        kin = ArmKinematics(scene.follower)
+        progress: dict[str, int] = {}  # script progress, shared by the two hands
+        script = task.script()
+        self.hands = Hands(
+            [
+                ArmOperator(
+                    params=self.params,
+                    script=script[s],
+                    coupling=platform.couplings[s],
+                    kinematics=kin,
+                    base_pos=platform.model.body(f"{s}_mount").pos.copy(),
+                    tool_rot=DOWN_Y,
+                    rng=rngs[s],
+                    progress=progress,
+                    side=s,
+                )
+                for s in SIDES
+            ]
+        )
+        self.monitor = Monitor(task, platform.model, scene, limits)
+        self.observe_every = max(1, round(OBSERVE_PERIOD / platform.dt))
+        self.ticks = 0
+        self.effort = 0.0  # sum over servo ticks of |tau_hand|^2, both hands
+        self.features: list[np.ndarray] = []  # the task's object features, per frame
+        self.assist_log: dict[str, list[np.ndarray]] = {k: [] for k in ASSIST_FEATURES}
+        self._squeeze = np.zeros(len(SIDES))
+        self._tcp_sites = [(s, platform.model.site(f"{s}_tcp").id) for s in SIDES]
+        robot, teleop = self.session.robot, self.session.teleop
+        if not isinstance(robot, SimFollowerPair) or not isinstance(
+            teleop, (SimLeaderPair, IntentTeleoperator)
+        ):
+            raise TypeError("an episode runs on the simulated followers and leaders")
+        self._follower_arrays = robot.joint_arrays
+        # Without a leader the hands set an intent; with one they push it.
+        self._intent = teleop if isinstance(teleop, IntentTeleoperator) else None
+        self._leaders = teleop if isinstance(teleop, SimLeaderPair) else None
+
+    def servo_hook(self, t: float, leader, follower) -> None:
+        """The operator looks (every ``OBSERVE_PERIOD``) and moves; the e-stop check."""
+        platform = self.platform
+        if self.ticks % self.observe_every == 0:
+            seen = self.task.objects(platform.model, platform.data)
+            for arm, (s, site) in zip(self.hands.arms, self._tcp_sites, strict=True):
+                arm.observe(t, {**seen, f"{s}_tcp": platform.data.site_xpos[site].copy()})
+        self.ticks += 1
+        if self._intent is not None:  # nothing to feel: no leader under the hand
+            if not self.hands.started:
+                self.hands.start(np.stack([leader[f"{s}_joint.pos"] for s in SIDES]))
+            for s, q, arm in zip(SIDES, self.hands.intention(t), self.hands.arms, strict=True):
+                self._intent.set_intent(s, q, arm.grip)
+        elif self._leaders is not None:
+            tau = self.hands.torque(t, *self._leaders.joint_arrays())
+            for i, arm in enumerate(self.hands.arms):
+                self._squeeze[i] = TRIGGER_SQUEEZE * arm.grip
+            self._leaders.set_hand_torques(tau, self._squeeze)
+            self.effort += float(np.vdot(tau, tau))
+        self.monitor.check_safety(t, self._follower_arrays()[2], platform.data)
+
+    def policy_hook(self, frame: Frame) -> bool:
+        """Record the task features, run the assistance's policy tick, check the task;
+        True ends the episode."""
+        platform = self.platform
+        self.features.append(self.task.features(platform.model, platform.data))
+        if self.guided is not None:
+            # a_tele: the operator's mean command over the period just ended.
+            frames = self.session.frames
+            last = frames[-2] if len(frames) > 1 else frame
+            obs = observation_vector(frame.leader, frame.follower, self.features[-1])
+            out = self.guided.policy_tick(frame.t, obs, action_vector(last.command))
+            tau = self.guided.guidance.tau
+            values = (
+                out.q_norm,
+                out.g,
+                out.a_assist,
+                np.concatenate([out.dq_des[s] for s in SIDES]),
+                np.concatenate([tau[s] for s in SIDES]),
+            )
+            for key, value in zip(ASSIST_FEATURES, values, strict=True):
+                self.assist_log[key].append(np.array(value, dtype=float))
+        return self.monitor.check(frame.t, platform.data) is not None
+
+    def run(self) -> Episode:
+        """Run to success, failure or time-out."""
+        session = self.session
+        session.servo_hooks.append(self.servo_hook)
+        session.policy_hooks.append(self.policy_hook)
+        session.run(self.task.time_limit + 0.5)
+        timeout = Outcome(success=False, cause="timeout", time=session.t, event_time=session.t)
+        outcome = self.monitor.outcome or timeout
+        frames = _stack(session, self.features)
+        if self.guided is not None:
+            n = len(frames["timestamp"])
+            frames.update({k: np.array(v[:n]) for k, v in self.assist_log.items()})
+        return Episode(
+            task=self.task.name,
+            method=self.spec.name,
+            skill=self.params.skill,
+            seed=self.seed,
+            operator=self.params,
+            outcome=outcome,
+            frames=frames,
+            operator_effort=self.effort * self.platform.dt if self.spec.has_leader else None,
+            exploration=self.exploration,
+        )
+
+
 def run_episode(
     task_name: str,
     method: str,
@@ -131,128 +218,44 @@ def run_episode(
     scene: SceneConfig = SceneConfig(),
     limits: SafetyLimits = SafetyLimits(),
     vr: VRConfig = VRConfig(),
-    model: Path | str | NumpyModel | None = None,
+    model: Path | str | AssistModel | None = None,
     guidance: GuidanceConfig = GuidanceConfig(),
     exploration: ExplorationConfig = ExplorationConfig(),
 ) -> Episode:
     """Run one episode to success, failure or time-out; assisted methods use ``model``, a
-    checkpoint directory or a loaded model (no model: they render no guidance). A
+    checkpoint directory or a loaded model (no model: they render no guidance). An
     ``exploration`` with ``std > 0`` adds exploration torque on the leaders (for data
     collection; the methods under evaluation run without it)."""
-    if method not in METHODS:
-        raise KeyError(f"unknown method {method!r}; expected one of {METHODS}")
-    if exploration.std > 0 and method in INTENT_METHODS:
-        raise ValueError(f"{method!r} has no leader arm to perturb")
+    spec = get_method(method)
+    if exploration.std > 0 and not spec.has_leader:
+        raise ConfigError(f"{method!r} has no leader arm to perturb")
     task = get_task(task_name, scene)
-    platform = _platform(task, scene)
-    rngs = episode_rngs(seed)
-    platform.reset()
-    task.randomize(platform.model, platform.data, rngs["init"])
-    mujoco.mj_forward(platform.model, platform.data)
-    platform.contact.update(platform.data)
-    params = sample_operator(skill, int(rngs["operator"].integers(2**31)))
-
-    loaded = _load_model(model, task) if method in ASSIST_METHODS else None
-    session = _session(platform, method, vr, rngs["device"], loaded, guidance)
-    guided = session.method if isinstance(session.method, Guided) else None
-    if exploration.std > 0:
-        config = replace(exploration, servo_dt=platform.dt)
-        session.method = Exploring(session.method, config, rngs["explore"])
-    assist_log: dict[str, list] = {k: [] for k in ASSIST_FEATURES}
-    kin = ArmKinematics(scene.follower)
-    progress: dict[str, int] = {}
-    script = task.script()
-    bases = {s: platform.model.body(f"{s}_mount").pos.copy() for s in SIDES}
-    operators = {
-        s: ArmOperator(
-            params, script[s], platform.couplings[s], kin, bases[s], DOWN_Y, rngs[s], progress, s
-        )
-        for s in SIDES
-    }
-    hands = Hands([operators[s] for s in SIDES])
-    monitor = Monitor(task, platform.model, scene, limits)
-    observe_every = max(1, round(OBSERVE_PERIOD / platform.dt))
-    tick = {"n": 0}
-    effort = {"sum": 0.0}  # sum over servo ticks of |tau_hand|^2, both hands
-    teleop = session.teleop
-    is_intent = isinstance(teleop, IntentTeleoperator)
-    features: list[np.ndarray] = []
-    squeeze = np.zeros(len(SIDES))
-    tcp_sites = [(s, platform.model.site(f"{s}_tcp").id) for s in SIDES]
-    follower_arrays = session.robot.joint_arrays
-
-    def operator_hook(t, leader, follower):
-        if tick["n"] % observe_every == 0:
-            seen = task.objects(platform.model, platform.data)
-            for s, site in tcp_sites:
-                operators[s].observe(t, {**seen, f"{s}_tcp": platform.data.site_xpos[site].copy()})
-        tick["n"] += 1
-        if is_intent:  # nothing to feel: no leader under the hand
-            if not hands.started:
-                hands.start(np.stack([leader[f"{s}_joint.pos"] for s in SIDES]))
-            for s, q, arm in zip(SIDES, hands.intention(t), hands.arms, strict=True):
-                teleop.set_intent(s, q, arm.grip)
-        else:
-            tau = hands.torque(t, *teleop.joint_arrays())
-            for i, arm in enumerate(hands.arms):
-                squeeze[i] = TRIGGER_SQUEEZE * arm.grip
-            teleop.set_hand_torques(tau, squeeze)
-            effort["sum"] += float(np.vdot(tau, tau))
-        monitor.check_safety(t, follower_arrays()[2], platform.data)
-
-    def policy_hook(frame):
-        features.append(task.features(platform.model, platform.data))
-        if guided is not None:
-            # a_tele: the operator's mean command over the period just ended.
-            last = session.frames[-2] if len(session.frames) > 1 else frame
-            obs = observation_vector(frame.leader, frame.follower, features[-1])
-            out = guided.policy_tick(frame.t, obs, action_vector(last.command))
-            for key, value in zip(
-                ASSIST_FEATURES,
-                (
-                    out.q_norm,
-                    out.g,
-                    out.a_assist,
-                    np.concatenate([out.dq_des[s] for s in SIDES]),
-                    np.concatenate([guided.guidance.tau[s] for s in SIDES]),
-                ),
-                strict=True,
-            ):
-                assist_log[key].append(np.array(value, dtype=float))
-        return monitor.check(frame.t, platform.data) is not None
-
-    session.servo_hooks.append(operator_hook)
-    session.policy_hooks.append(policy_hook)
-    session.run(task.time_limit + 0.5)
-    outcome = monitor.outcome or Outcome(False, "timeout", session.t, session.t)
-    frames = _stack(session, features)
-    if guided is not None:
-        n = len(frames["timestamp"])
-        frames.update({k: np.array(v[:n]) for k, v in assist_log.items()})
-    hand_effort = float("nan") if is_intent else effort["sum"] * platform.dt
-    return Episode(
-        task.name,
-        method,
-        params.skill,
-        seed,
-        params,
-        outcome,
-        frames,
-        hand_effort,
-        exploration,
+    loaded = _load_model(model, task) if spec.needs_model else None
+    run = EpisodeRun(
+        task=task,
+        spec=spec,
+        skill=skill,
+        seed=seed,
+        scene=scene,
+        limits=limits,
+        vr=vr,
+        model=loaded,
+        guidance=guidance,
+        exploration=exploration,
     )
+    return run.run()
 
 
 _MODELS: dict[str, NumpyModel] = {}
 
 
-def _load_model(path: Path | str | NumpyModel | None, task: Task) -> NumpyModel | None:
+def _load_model(path: Path | str | AssistModel | None, task: Task) -> AssistModel | None:
     """The checkpoint at ``path`` (read once per process) or a model already in memory,
     refused unless it reads this task's observation and writes the platform's action."""
     if path is None:
         return None
     if not isinstance(path, (str, Path)):
-        model = path  # anything with NumpyModel's evaluate, sizes and calibration
+        model = path
     else:
         key = str(Path(path).resolve())
         if key not in _MODELS:
@@ -260,7 +263,7 @@ def _load_model(path: Path | str | NumpyModel | None, task: Task) -> NumpyModel 
         model = _MODELS[key]
     wanted = (len(state_names()) + len(task.feature_names()), len(action_names()))
     if (model.obs_dim, model.act_dim) != wanted:
-        raise ValueError(
+        raise CheckpointError(
             f"model {path} reads {model.obs_dim} observation and {model.act_dim} action "
             f"values, but {task.name} gives {wanted[0]} and {wanted[1]}: it was trained on "
             "another task or an older observation layout; train it again on this task's data"
@@ -270,34 +273,34 @@ def _load_model(path: Path | str | NumpyModel | None, task: Task) -> NumpyModel 
 
 def _session(
     platform: SimPlatform,
-    method: str,
+    spec: MethodSpec,
     vr: VRConfig,
-    rng,
-    model: NumpyModel | None = None,
-    guidance: GuidanceConfig = GuidanceConfig(),
+    rng: np.random.Generator,
+    model: AssistModel | None,
+    guidance: GuidanceConfig,
 ) -> Session:
-    if method in ASSIST_METHODS:
-        base, fixed_g = ASSIST_METHODS[method]
-        session = make_sim_session(base, platform=platform)[1]
+    """The session ``spec`` describes on ``platform``."""
+    if spec.leader is not None:
+        session = make_sim_session(spec.leader, platform=platform)[1]
+        if spec.assist is None:
+            return session
         config = replace(
             guidance,
             dt_pi=session.config.policy_dt,
             dt_s=platform.dt,
-            fixed_g=fixed_g if fixed_g is not None else guidance.fixed_g,
+            fixed_g=spec.fixed_g if spec.fixed_g is not None else guidance.fixed_g,
         )
         gains = {s: platform.couplings[s].gain for s in SIDES}
         engine = Guidance(model, config, action_slices(), gains)
-        kind = Blend if method == "blend" else Guided
-        session.method = kind(session.method, engine, platform.dt, name=method)
+        kind = Blend if spec.assist == "blend" else Guided
+        session.method = kind(session.method, engine, platform.dt, name=spec.name)
         return session
-    if method in LEADER_METHODS:
-        return make_sim_session(method, platform=platform)[1]
     q_home = {s: platform.couplings[s].to_leader(XARM7_HOME) for s in SIDES}
     device = IntentTeleoperator(
-        platform.couplings, q_home, platform.dt, vr=vr if method == "vr" else None, rng=rng
+        platform.couplings, q_home, platform.dt, vr=vr if spec.vr else None, rng=rng
     )
 
-    def advance():  # no leader world to step
+    def advance() -> None:  # no leader world to step
         device.advance()
         platform.step_followers()
 

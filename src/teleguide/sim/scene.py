@@ -12,11 +12,10 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from teleguide.arms import SIDES
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.follower import FollowerConfig, FollowerHandles, add_follower
 from teleguide.robot.leader import LeaderConfig, LeaderHandles, add_leader
-
-SIDES = ("left", "right")
 
 # Collision bits: objects and the table collide with everything; each arm collides with
 # the world and with the other arm, never with itself.

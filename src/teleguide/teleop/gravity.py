@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from teleguide._indexing import fast_index
+from teleguide.errors import ConfigError
 
 
 class GravityCompensation:
@@ -19,7 +20,7 @@ class GravityCompensation:
 
     def __init__(self, model: mujoco.MjModel, dofs: dict[str, np.ndarray], gain: float = 1.0):
         if not np.isfinite(gain) or gain < 0:
-            raise ValueError("gravity compensation gain must be finite and >= 0")
+            raise ConfigError(f"gravity compensation gain must be finite and >= 0; got {gain}")
         self.model = model
         self.data = mujoco.MjData(model)
         self.dofs = dofs

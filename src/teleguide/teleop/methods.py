@@ -7,13 +7,16 @@ through the coupling (see :mod:`teleguide.teleop.session`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from teleguide.arms import SIDES
+from teleguide.errors import ConfigError, check_name
 from teleguide.robot.coupling import JointCoupling
 from teleguide.teleop.gravity import GravityCompensation
-from teleguide.teleop.interfaces import SIDES
+from teleguide.teleop.registry import LEADER_LAWS
 
 # (side, leader position, leader velocity, follower tau_ext, leader effort) keys,
 # formatted once rather than every servo tick.
@@ -201,7 +204,7 @@ class ExplorationConfig:
 
     def __post_init__(self) -> None:
         if self.std < 0 or self.cutoff_hz <= 0 or self.limit <= 0 or self.servo_dt <= 0:
-            raise ValueError(
+            raise ConfigError(
                 f"exploration torque needs std >= 0 and cutoff_hz, limit, servo_dt > 0; got "
                 f"std {self.std}, cutoff_hz {self.cutoff_hz}, limit {self.limit}, "
                 f"servo_dt {self.servo_dt}"
@@ -248,20 +251,17 @@ class Exploring(TeleopMethod):
         self.base.adjust_command(command)
 
 
-METHODS = ("passive", "gello", "factr")
-
-
-def make_method(
+def make_leader_law(
     name: str,
     gravity: GravityCompensation,
     couplings: dict[str, JointCoupling],
     force_feedback: ForceFeedbackConfig = ForceFeedbackConfig(),
 ) -> TeleopMethod:
-    """A method by name: ``passive``, ``gello`` or ``factr``."""
-    if name == "passive":
-        return TeleopMethod()
-    if name == "gello":
-        return Gello(gravity)
-    if name == "factr":
-        return Factr(gravity, couplings, force_feedback)
-    raise KeyError(f"unknown method {name!r}; expected one of {METHODS}")
+    """The torque law on the leaders called ``name``, one of :data:`LEADER_LAWS`."""
+    check_name("leader law", name, LEADER_LAWS)
+    builders: dict[str, Callable[[], TeleopMethod]] = {
+        "passive": TeleopMethod,
+        "gello": lambda: Gello(gravity),
+        "factr": lambda: Factr(gravity, couplings, force_feedback),
+    }
+    return builders[name]()

@@ -18,8 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from teleguide.arms import SIDES
+from teleguide.errors import ConfigError
 from teleguide.robot.coupling import JointCoupling, StackedCoupling
-from teleguide.teleop.interfaces import SIDES, Robot, Teleoperator
+from teleguide.teleop.interfaces import Robot, Teleoperator
 from teleguide.teleop.methods import TeleopMethod
 
 
@@ -37,7 +39,7 @@ class SessionConfig:
 
     def __post_init__(self) -> None:
         if not (self.servo_dt > 0 and self.tracking_gain >= 0):
-            raise ValueError("servo_dt must be > 0 and tracking_gain >= 0")
+            raise ConfigError("SessionConfig.servo_dt must be > 0 and tracking_gain >= 0")
         _ = self.servo_per_policy  # validates the ratio
 
     @property
@@ -45,7 +47,7 @@ class SessionConfig:
         """Servo ticks per policy tick."""
         ratio = self.policy_dt / self.servo_dt
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
-            raise ValueError("policy_dt must be a whole multiple of servo_dt")
+            raise ConfigError("SessionConfig.policy_dt must be a whole multiple of servo_dt")
         return round(ratio)
 
 
@@ -140,7 +142,11 @@ class Session:
         if self.ticks % self._servo_per_policy == 0:
             self._close_period()
             frame = Frame(
-                self.t, _copy(leader), _copy(follower), _copy(command), _copy(self._torque)
+                t=self.t,
+                leader=_copy(leader),
+                follower=_copy(follower),
+                command=_copy(command),
+                leader_torque=_copy(self._torque),
             )
             self.frames.append(frame)
         self._period_sum += self._velocity
@@ -150,6 +156,8 @@ class Session:
         for i, (_, _, vel, _) in enumerate(_KEYS):
             self._sent[i] = sent[vel]
         self._sent *= self.config.servo_dt
+        if self._q_cmd is None:  # follower_command above sets it on the first tick
+            raise RuntimeError("tick: follower_command left no commanded position")
         self._q_cmd += self._sent
         self.teleop.send_feedback(self._torque)
         self.advance()

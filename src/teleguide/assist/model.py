@@ -1,0 +1,42 @@
+"""What the assistance needs from a learned model, as a structural type (NumPy only).
+
+:class:`teleguide.learn.export.NumpyModel` is the model the real-time loop runs; any
+object with these members works (an example's goal-seeking actor, a test's stub), so
+the assistance never checks for attributes at run time.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+
+class ScoreCalibration(Protocol):
+    """Maps a raw critic score to ``Q~`` in [0, 1]; ``tau`` is the feasibility threshold."""
+
+    @property
+    def tau(self) -> float: ...
+
+    def normalise(self, q: Any) -> Any: ...
+
+
+class AssistModel(Protocol):
+    """A critic and an actor on raw observations and actions, batch first; the model
+    clips its inputs to its training range."""
+
+    @property
+    def obs_dim(self) -> int: ...
+
+    @property
+    def act_dim(self) -> int: ...
+
+    @property
+    def calibration(self) -> ScoreCalibration | None: ...
+
+    def evaluate(
+        self, s: np.ndarray, a: np.ndarray, failure: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """``min(Q1, Q2)`` (B,), the failure probability (B,) or None unless ``failure``,
+        and the actor's action (B, act_dim)."""
+        ...

@@ -1,0 +1,131 @@
+"""The teleoperation methods, one table: every row of the result table and every ablation.
+
+Each :class:`MethodSpec` says what a method is made of (the leader-torque law under it,
+whether it has a leader at all, the assistance on top and its intensity, which trained
+model it reads), so that building a session, collecting, evaluating and reporting read
+the same row instead of checking names. Add a method here and every command knows it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from teleguide.errors import ConfigError, check_name
+
+# Torque laws on a leader arm (built by :func:`teleguide.teleop.methods.make_leader_law`).
+LeaderLaw = Literal["passive", "gello", "factr"]
+LEADER_LAWS: tuple[LeaderLaw, ...] = ("passive", "gello", "factr")
+# How value-guided assistance acts: torque on the leaders, or mixing the commands.
+Assist = Literal["guided", "blend"]
+
+
+@dataclass(frozen=True)
+class MethodSpec:
+    """One teleoperation method."""
+
+    name: str
+    description: str
+    # The torque law on the leaders; None: no leader arm (the intent drives the followers).
+    leader: LeaderLaw | None
+    vr: bool = False  # without a leader: tracked hand pose with VR's jitter and latency
+    assist: Assist | None = None  # value-guided assistance on top of the leader law
+    fixed_g: float | None = None  # constant intensity instead of the critic's (an ablation)
+    # The checkpoint an assisted method reads is MODELS/<task><model_variant>.
+    model_variant: str = ""
+
+    def __post_init__(self) -> None:
+        if self.leader is not None and self.leader not in LEADER_LAWS:
+            raise ConfigError(
+                f"method {self.name}: leader law {self.leader!r} not in {LEADER_LAWS}"
+            )
+        if self.vr and self.leader is not None:
+            raise ConfigError(f"method {self.name}: VR tracking replaces the leader arm")
+        if self.assist is not None and self.leader is None:
+            raise ConfigError(f"method {self.name}: assistance needs a leader arm")
+        if self.fixed_g is not None and (self.assist is None or not 0 <= self.fixed_g <= 1):
+            raise ConfigError(f"method {self.name}: fixed_g needs assistance and 0 <= g <= 1")
+
+    @property
+    def has_leader(self) -> bool:
+        """Whether an operator holds a leader arm (and so feels what it renders)."""
+        return self.leader is not None
+
+    @property
+    def needs_model(self) -> bool:
+        """Whether the method reads a trained critic and actor."""
+        return self.assist is not None
+
+
+METHODS = {  # name -> MethodSpec, in the result table's row order
+    spec.name: spec
+    for spec in (
+        MethodSpec(
+            name="human",
+            description="the operator's intent drives the followers (no leader)",
+            leader=None,
+        ),
+        MethodSpec(
+            name="gello",
+            description="unilateral joint copy, gravity-compensated leader",
+            leader="gello",
+        ),
+        MethodSpec(
+            name="vr",
+            description="tracked hand pose with jitter and latency, IK, no haptics",
+            leader=None,
+            vr=True,
+        ),
+        MethodSpec(
+            name="factr",
+            description="bilateral: contact torque reflected to the leader",
+            leader="factr",
+        ),
+        MethodSpec(
+            name="ours",
+            description="factr plus value-guided impedance on the leaders",
+            leader="factr",
+            assist="guided",
+        ),
+        MethodSpec(
+            name="ours_no_cql",
+            description="ours with a critic trained at alpha = 0",
+            leader="factr",
+            assist="guided",
+            model_variant="_no_cql",
+        ),
+        MethodSpec(
+            name="ours_no_aux",
+            description="ours with a critic trained at lambda_fail = 0",
+            leader="factr",
+            assist="guided",
+            model_variant="_no_aux",
+        ),
+        MethodSpec(
+            name="ours_const_g",
+            description="ours at a constant intensity g = 0.5",
+            leader="factr",
+            assist="guided",
+            fixed_g=0.5,
+        ),
+        MethodSpec(
+            name="ours_no_ff",
+            description="ours without force feedback (gello under the guidance)",
+            leader="gello",
+            assist="guided",
+        ),
+        MethodSpec(
+            name="blend",
+            description="a = (1 - g) a_tele + g a_assist, no guidance torque",
+            leader="factr",
+            assist="blend",
+        ),
+    )
+}
+BASELINES = tuple(name for name, spec in METHODS.items() if not spec.needs_model)
+
+
+def get_method(name: str) -> MethodSpec:
+    """The method called ``name``, or an error listing every method."""
+    check_name("method", name, METHODS)
+    return METHODS[name]

@@ -1,0 +1,81 @@
+"""The command line as a user meets it: every refusal is one line ``error: ...`` and exit
+status 2, never a traceback; configs are taken whole."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from teleguide.cli import main
+
+CLI = [sys.executable, "-m", "teleguide.cli"]
+
+
+def _refusal(args: list[str], cwd) -> str:
+    """Run the CLI; assert it refused with exactly one ``error:`` line and status 2."""
+    run = subprocess.run([*CLI, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+    lines = (run.stdout + run.stderr).strip().splitlines()
+    assert run.returncode == 2, (run.returncode, lines)
+    assert len(lines) == 1 and lines[0].startswith("error: "), lines
+    assert "Traceback" not in run.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    ("args", "said"),
+    [
+        (["collect", "--task", "laundry"], "unknown task 'laundry'; expected one of cup_handover"),
+        (["evaluate", "--tasks", "peg_insert", "laundry"], "unknown task 'laundry'"),
+        (["collect", "--task", "peg_insert", "--method", "telepathy"], "unknown method"),
+        (["evaluate", "--methods", "factr", "telepathy"], "unknown method 'telepathy'"),
+        (["teleop", "--method", "telepathy"], "unknown leader law 'telepathy'"),
+        (["collect", "--task", "peg_insert", "--operators", "wizard"], "unknown operators"),
+        (["evaluate", "--skills", "wizard"], "unknown skill 'wizard'; expected one of expert"),
+        (["train", "--dataset", "d", "--out", "o", "--steps", "0"], "LearnConfig.steps must be"),
+        (["evaluate", "--methods", "ours"], "method ours needs --models"),
+        (["evaluate", "--guidance.K-min", "2"], "GuidanceConfig needs 0 <= K_min <= K_max"),
+        (["inspect", "no_such_dataset"], "no_such_dataset"),
+    ],
+)
+def test_a_bad_setting_is_one_error_line(tmp_path, args, said):
+    assert said in _refusal(args, tmp_path)
+
+
+def test_a_corrupt_checkpoint_under_evaluate_names_the_file(tmp_path):
+    model = tmp_path / "models" / "pen_uncap"
+    model.mkdir(parents=True)
+    (model / "model.safetensors").write_bytes(b"\x00\x01 not safetensors")
+    (model / "config.json").write_text(json.dumps({"q_bound": 20.0}))
+    (model / "calibration.json").write_text(json.dumps({"q_min": 0, "q_max": 1, "tau": 0.5}))
+    args = ["evaluate", "--tasks", "pen_uncap", "--methods", "ours", "--models", "models"]
+    line = _refusal([*args, "--trials", "1", "--out", "ev"], tmp_path)
+    assert "models/pen_uncap/model.safetensors: unreadable safetensors" in line
+    assert not (tmp_path / "ev").exists()  # refused before anything ran
+
+
+def test_evaluate_takes_the_guidance_config_whole(tmp_path, monkeypatch, capsys):
+    """Baselines run with any guidance setting; the flags reach the config (a bad one is
+    refused above), and lists are space-separated."""
+    out = tmp_path / "ev"
+    args = ["evaluate", "--tasks", "peg_insert", "--methods", "human", "--trials", "1"]
+    main([*args, "--workers", "1", "--guidance.K-max", "3", "--out", str(out)])
+    assert "| human |" in capsys.readouterr().out
+    (record,) = [json.loads(line) for line in (out / "trials.jsonl").read_text().splitlines()]
+    assert record["method"] == "human" and record["operator_effort"] is None
+
+
+def test_inspect_verify_reads_every_file_and_names_a_truncated_one(tmp_path, capsys):
+    data = tmp_path / "data"
+    main(["collect", "--task", "peg_insert", "--episodes", "1", "--out", str(data)])
+    main(["inspect", str(data), "--verify"])
+    assert "verified  1 data files" in capsys.readouterr().out
+    (parquet,) = (data / "data").rglob("*.parquet")
+    parquet.write_bytes(parquet.read_bytes()[: parquet.stat().st_size // 2])
+    with pytest.raises(SystemExit) as exit_:
+        main(["inspect", str(data), "--verify"])
+    assert exit_.value.code == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("error: ") and "file-000.parquet" in line
