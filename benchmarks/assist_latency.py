@@ -22,6 +22,7 @@ import time
 import numpy as np
 import torch
 
+from teleguide.arms import N_JOINTS, SIDES
 from teleguide.assist.guidance import Guidance, GuidanceConfig
 from teleguide.data.schema import action_slices, action_vector, observation_vector
 from teleguide.learn import checkpoint
@@ -30,14 +31,18 @@ from teleguide.learn.config import LearnConfig
 from teleguide.learn.export import NumpyModel
 from teleguide.learn.networks import Model
 
-SIDES = ("left", "right")
-
 
 def _guidance(config: LearnConfig, env_dim: int) -> tuple[Guidance, int]:
     """Guidance on an exported model of ``config``'s size, and its weight bytes."""
     obs_dim, act_dim = 60 + env_dim, 16
     torch.manual_seed(0)
-    model = Model(obs_dim, act_dim, config.hidden, config.depth, config.q_bound)
+    model = Model(
+        obs_dim=obs_dim,
+        act_dim=act_dim,
+        hidden=config.hidden,
+        depth=config.depth,
+        q_bound=config.q_bound,
+    )
     model.norm.fit(torch.randn(1000, obs_dim), torch.randn(1000, act_dim))
     with tempfile.TemporaryDirectory() as tmp:
         checkpoint.save(
@@ -47,7 +52,9 @@ def _guidance(config: LearnConfig, env_dim: int) -> tuple[Guidance, int]:
             Calibration(-10.0, 10.0, 0.5),
         )
         bundle = NumpyModel.load(tmp)
-    guidance = Guidance(bundle, GuidanceConfig(), action_slices(), {s: np.ones(7) for s in SIDES})
+    guidance = Guidance(
+        bundle, GuidanceConfig(), action_slices(), {s: np.ones(N_JOINTS) for s in SIDES}
+    )
     return guidance, 4 * sum(p.numel() for p in model.parameters())
 
 

@@ -22,7 +22,8 @@ def main() -> None:
     try:
         rows = paired_rows(read_trials(args.run), args.reference)
     except TeleguideError as error:
-        sys.exit(f"error: {error}")
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
     print(paired_table(rows, args.reference))
 
 

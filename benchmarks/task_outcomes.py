@@ -8,11 +8,15 @@ each method (force feedback should cut them, as the paper finds).
 from __future__ import annotations
 
 import argparse
+import sys
 from dataclasses import asdict
 
 from teleguide.diagnostics.compare import compare, estops_by_method, outcome_table
+from teleguide.errors import TeleguideError, check_name
+from teleguide.sim.operator import SKILLS
 from teleguide.sim.tasks import TASKS
 from teleguide.strict_json import dumps
+from teleguide.teleop.registry import BASELINES
 
 
 def main() -> None:
@@ -25,6 +29,16 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", default="", help="also write every trial here")
     args = parser.parse_args()
+    try:  # names are checked here, not in a worker process
+        for task in args.tasks:
+            check_name("task", task, TASKS)
+        for method in args.methods:
+            check_name("method", method, BASELINES)
+        for skill in args.skills:
+            check_name("skill", skill, SKILLS)
+    except TeleguideError as error:
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
     results = compare(
         tasks=args.tasks,
         methods=args.methods,

@@ -57,7 +57,10 @@ def synthetic(seed: int = 0) -> dict[str, torch.Tensor]:
 def time_teleguide(data, config: LearnConfig, steps: int) -> tuple[float, float]:
     """Updates per second and FLOPs per update."""
     torch.manual_seed(0)
-    learner = CQL(Model(OBS, ACT, config.hidden, config.depth, config.q_bound), config)
+    model = Model(
+        obs_dim=OBS, act_dim=ACT, hidden=config.hidden, depth=config.depth, q_bound=config.q_bound
+    )
+    learner = CQL(model, config)
     g = torch.Generator().manual_seed(0)
 
     def step():

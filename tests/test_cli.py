@@ -38,10 +38,25 @@ def _refusal(args: list[str], cwd) -> str:
         (["evaluate", "--methods", "ours"], "method ours needs --models"),
         (["evaluate", "--guidance.K-min", "2"], "GuidanceConfig needs 0 <= K_min <= K_max"),
         (["inspect", "no_such_dataset"], "no_such_dataset"),
+        (["collect", "--task", "peg_insert", "--method", "ours"], "ours needs --model"),
+        (
+            ["collect", "--task", "peg_insert", "--method", "vr", "--explore-std", "0.1"],
+            "no leader",
+        ),
+        (["collect", "--task", "peg_insert", "--seed=-1"], "seed >= 0"),
+        (["evaluate", "--methods", "factr", "--seed=-3"], "seed >= 0"),
+        (["train", "--dataset", "d", "--out", "o", "--save-every", "0"], "save_every must be"),
+        (["train", "--dataset", "d", "--out", "o", "--tau-quantile", "2"], "tau_quantile must"),
     ],
 )
 def test_a_bad_setting_is_one_error_line(tmp_path, args, said):
     assert said in _refusal(args, tmp_path)
+
+
+def test_collect_refuses_a_missing_checkpoint_before_making_its_folder(tmp_path):
+    args = ["collect", "--task", "peg_insert", "--method", "ours", "--model", "nowhere"]
+    assert "nowhere/model.safetensors: file is missing" in _refusal([*args, "--out", "d"], tmp_path)
+    assert not (tmp_path / "d").exists()
 
 
 def test_a_corrupt_checkpoint_under_evaluate_names_the_file(tmp_path):
@@ -72,6 +87,10 @@ def test_inspect_verify_reads_every_file_and_names_a_truncated_one(tmp_path, cap
     main(["collect", "--task", "peg_insert", "--episodes", "1", "--out", str(data)])
     main(["inspect", str(data), "--verify"])
     assert "verified  1 data files" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["inspect", str(data), "--plot", "7"])
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("error: ") and "no episode 7; it has [0]" in line
     (parquet,) = (data / "data").rglob("*.parquet")
     parquet.write_bytes(parquet.read_bytes()[: parquet.stat().st_size // 2])
     with pytest.raises(SystemExit) as exit_:

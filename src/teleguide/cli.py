@@ -8,7 +8,6 @@ ends the command with one line ``error: ...`` and exit status 2.
 
 from __future__ import annotations
 
-import json
 import sys
 from collections.abc import Callable
 from dataclasses import asdict, replace
@@ -84,7 +83,7 @@ def teleop(
 
     check_name("leader law", method, LEADER_LAWS)
     result = press(method, overshoot=overshoot, stiffness=stiffness)
-    text = json.dumps(asdict(result), indent=2)
+    text = dumps(asdict(result), indent=2)
     print(text)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -96,6 +95,14 @@ def tasks() -> None:
     from teleguide.sim.tasks import list_tasks
 
     for name, description in list_tasks().items():
+        print(f"{name:14s} {description}")
+
+
+def methods() -> None:
+    """List the teleoperation methods (the rows of the result table), one line each."""
+    from teleguide.teleop.registry import list_methods
+
+    for name, description in list_methods().items():
         print(f"{name:14s} {description}")
 
 
@@ -158,6 +165,7 @@ COMMANDS: dict[str, Callable[..., None]] = {
     "demo": demo,
     "teleop": teleop,
     "tasks": tasks,
+    "methods": methods,
     "collect": collect,
     "inspect": inspect,
     "train": train,

@@ -18,6 +18,8 @@ def finite_or_none(value: Any) -> Any:
     scalars become plain numbers)."""
     if isinstance(value, dict):
         return {k: finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
     if isinstance(value, (list, tuple)):
         return [finite_or_none(v) for v in value]
     if isinstance(value, np.generic):

@@ -153,3 +153,20 @@ def test_verify_reads_a_file_of_several_episodes(tmp_path, change, message):
     pq.write_table(change(pq.read_table(path)), path)
     with pytest.raises(DatasetError, match=rf"file-000\.parquet{message}"):
         verify_dataset(root, labels=labels)
+
+
+def test_training_runs_on_a_dataset_recorded_elsewhere(tmp_path, tiny_learn):
+    """No environment state, other feature names, several episodes per file, outcomes
+    from a labels JSON: ``teleguide train --observation-keys observation.state``."""
+    from teleguide.learn.train import train
+
+    root = tmp_path / "towel"
+    _lerobot_style(root, [12, 9, 10, 11, 8, 10, 9, 12, 10, 11])
+    labels = tmp_path / "labels.json"
+    entries = {str(i): {"success": i % 3 != 0, "failure_frame": None} for i in range(10)}
+    labels.write_text(json.dumps({"episodes": entries}))
+    config = tiny_learn(steps=4, save_every=4, observation_keys=("observation.state",))
+    metrics = train(root, tmp_path / "model", config, labels=labels, progress=False)
+    assert metrics["heldout_episodes"] >= 2
+    saved = json.loads((tmp_path / "model" / "config.json").read_text())
+    assert saved["dataset"]["observation_keys"] == ["observation.state"]

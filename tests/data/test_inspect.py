@@ -9,6 +9,7 @@ import pytest
 
 from teleguide.data.inspect import format_summary, summarize_dataset
 from teleguide.data.reader import load_dataset
+from teleguide.errors import DatasetError
 
 
 def test_summary_counts_outcomes_by_cause_and_skill(collected):
@@ -53,8 +54,8 @@ def test_cli_names_a_missing_dataset(tmp_path):
 
 
 @pytest.mark.parametrize("index", [99])
-def test_plot_of_an_unknown_episode_is_a_key_error(collected, tmp_path, index):
+def test_plot_of_an_unknown_episode_names_the_episodes_there(collected, tmp_path, index):
     from teleguide.data.inspect import plot_episode
 
-    with pytest.raises(KeyError):
+    with pytest.raises(DatasetError, match=rf"no episode {index}; it has \[0"):
         plot_episode(load_dataset(collected), index, tmp_path / "x.png")

@@ -11,8 +11,9 @@ from teleguide.diagnostics.paired import paired_rows, paired_table, read_trials
 from teleguide.errors import DatasetError
 
 
-def _trial(method, i, success, time_s, g=0.0):
+def _trial(method, i, success, time_s, g=0.0, seed=None):
     return {
+        "seed": 70_000 + i if seed is None else seed,
         "task": "peg",
         "method": method,
         "trial": i,
@@ -54,8 +55,17 @@ def test_no_trial_both_completed_gives_no_paired_time():
     assert math.isnan(row.paired_time_s) and row.rescued == 1
 
 
-def test_a_broken_log_names_its_line(tmp_path):
+def test_a_broken_log_names_its_line_but_a_cut_last_line_is_skipped(tmp_path):
     log = tmp_path / "trials.jsonl"
-    log.write_text(json.dumps(_trial("factr", 0, True, 1.0)) + "\n{cut short\n")
+    first = json.dumps(_trial("factr", 0, True, 1.0))
+    log.write_text(first + "\n{cut short\n" + first + "\n")
     with pytest.raises(DatasetError, match=r"trials.jsonl: line 2 is not a trial record"):
         read_trials(log)
+    log.write_text(first + "\n{cut sho")  # a killed run
+    assert len(read_trials(log)) == 1
+
+
+def test_trials_of_other_seeds_are_not_paired():
+    """A folder resumed with another seed range holds both; only the same seeds pair."""
+    trials = [_trial("factr", 0, True, 10.0), _trial("ours", 0, True, 9.0, seed=400_000)]
+    assert paired_rows(trials) == []

@@ -35,9 +35,9 @@ class GuidanceConfig:
     """Algorithm 2's parameters, with the paper's names (leader joints are small servos)."""
 
     K_min: float = 0.0  # Nm s/rad, stiffness of the velocity attractor when safe
-    # Nm s/rad, when the score says failure. 1, above the SPEC's 0.2-0.5 starting range:
-    # chosen on validation operators, where 0.3 left more peg jams than 1, and 2 did no
-    # better (README, closed loop).
+    # Nm s/rad, when the score says failure. 1, above the 0.2-0.5 starting range the
+    # design began from: chosen on peg validation operators, where 0.3 left more jams
+    # than 1 and 2 did no better (docs/results.md, "How the defaults were chosen").
     K_max: float = 1.0
     D_0: float = 0.02  # Nm s/rad, constant damping
     tau_max: float = 0.8  # Nm per joint
@@ -153,7 +153,8 @@ class Guidance:
         np.maximum(step, -c.dq_max, out=step)
         step /= c.dt_pi
         self._dq_des[:] = step.reshape(self._dq_des.shape)
-        out.dq_des = {side: step[7 * i : 7 * i + 7] for i, side in enumerate(SIDES)}
+        n = N_JOINTS
+        out.dq_des = {side: step[n * i : n * i + n] for i, side in enumerate(SIDES)}
         self.output = out
         return out
 

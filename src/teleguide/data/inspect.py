@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from teleguide.arms import SIDES
 from teleguide.data import lerobot as fmt
 from teleguide.data.labels import outcome_counts
 from teleguide.data.reader import Dataset, load_dataset
@@ -135,11 +136,14 @@ def plot_episode(dataset: Dataset, index: int, out: Path) -> Path:
     import matplotlib.pyplot as plt
 
     frames = dataset.episode(index)
+    missing = [k for k in ("timestamp", STATE, CONTACT) if k not in frames]
+    if missing:
+        raise DatasetError(f"{dataset.root}: cannot plot without the features {missing}")
     t = frames["timestamp"]
     names = dataset.features[STATE]["names"] or []
     contact_names = dataset.features[CONTACT]["names"] or []
     fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
-    for col, side in enumerate(("left", "right")):
+    for col, side in enumerate(SIDES):
         joints = [
             i for i, n in enumerate(names) if n.startswith(f"{side}_joint") and n.endswith(".pos")
         ]

@@ -110,7 +110,11 @@ class Dataset:
     def row(self, index: int) -> dict:
         """Metadata of one episode."""
         if index not in self._rows:
-            raise KeyError(f"no episode {index} in {self.root}")
+            shown = sorted(self._rows)
+            raise DatasetError(
+                f"{self.root}: no episode {index}; it has {shown[:10]}"
+                + (" ..." if len(shown) > 10 else "")
+            )
         return self._rows[index]
 
     def validate(self) -> dict:

@@ -36,19 +36,25 @@ class PairedRow:
 
 
 def read_trials(path: Path | str) -> list[dict]:
-    """The records of ``trials.jsonl`` (or of the folder holding it); the last record of a
-    trial wins, as when a run resumed."""
+    """The records of ``trials.jsonl`` (or of the folder holding it). A run resumed with
+    other settings appends to the same file: the last record of a (task, method, trial,
+    seed) wins, and a last line cut short by a killed run is skipped, as ``evaluate``
+    skips it; any other unreadable line is an error."""
     path = Path(path)
     log = path / "trials.jsonl" if path.is_dir() else path
     if not log.is_file():
         raise DatasetError(f"{log}: file is missing")
-    latest: dict[tuple[str, str, int], dict] = {}
-    for number, line in enumerate(log.read_text().splitlines(), start=1):
+    lines = log.read_text().splitlines()
+    latest: dict[tuple[str, str, int, int], dict] = {}
+    for number, line in enumerate(lines, start=1):
         try:
             record = json.loads(line)
-            latest[record["task"], record["method"], int(record["trial"])] = record
+            key = (record["task"], record["method"], int(record["trial"]), int(record["seed"]))
         except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            if number == len(lines):
+                continue
             raise DatasetError(f"{log}: line {number} is not a trial record") from None
+        latest[key] = record
     return list(latest.values())
 
 
@@ -58,8 +64,9 @@ def _mean(values: list[float]) -> float:
 
 def paired_rows(trials: list[dict], reference: str = "factr") -> list[PairedRow]:
     """Every (task, method other than ``reference``) against ``reference``, on the trial
-    indices both ran."""
-    by_key = {(r["task"], r["method"], int(r["trial"])): r for r in trials}
+    indices (and seeds) both ran."""
+    # Paired on the trial index and its seed: the same operator and initial state.
+    by_key = {(r["task"], r["method"], (int(r["trial"]), int(r["seed"]))): r for r in trials}
     rows = []
     tasks = dict.fromkeys(r["task"] for r in trials)
     for task in tasks:

@@ -23,11 +23,10 @@ from tqdm import tqdm
 from teleguide.assist.guidance import GuidanceConfig
 from teleguide.data.schema import action_slices
 from teleguide.errors import CheckpointError, ConfigError, check_name
-from teleguide.learn.export import NumpyModel
 from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
-from teleguide.sim.rollout import run_episode
-from teleguide.sim.tasks import TASKS
+from teleguide.sim.rollout import load_model, run_episode
+from teleguide.sim.tasks import TASKS, get_task
 from teleguide.strict_json import dumps
 from teleguide.teleop.registry import METHODS, get_method
 
@@ -58,9 +57,10 @@ class EvalConfig:
             check_name("skill", skill, SKILLS)
         if not (self.tasks and self.methods and self.skills):
             raise ConfigError("EvalConfig needs at least one task, method and skill")
-        if self.trials < 1 or self.workers < 1:
+        if self.trials < 1 or self.workers < 1 or self.seed < 0:
             raise ConfigError(
-                f"EvalConfig.trials and workers must be >= 1; got {self.trials}, {self.workers}"
+                f"EvalConfig needs trials and workers >= 1 and seed >= 0; got {self.trials}, "
+                f"{self.workers}, {self.seed}"
             )
 
     def model_for(self, task: str, method: str) -> Path | None:
@@ -80,7 +80,9 @@ class EvalConfig:
         the methods without assistance, which it cannot change)."""
         if not get_method(method).needs_model:
             return ""
-        text = json.dumps(asdict(self.guidance), sort_keys=True)
+        # The periods are the session's, whatever the config says (rollout sets them).
+        setting = {k: v for k, v in asdict(self.guidance).items() if k not in ("dt_pi", "dt_s")}
+        text = json.dumps(setting, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
@@ -186,8 +188,9 @@ def _models(config: EvalConfig) -> dict[tuple[str, str], Path | None]:
     """Each (task, method)'s checkpoint, each loaded once here, so that a missing or
     corrupt one is refused, naming its file, before anything runs or is written."""
     models = {(t, m): config.model_for(t, m) for t in config.tasks for m in config.methods}
-    for path in {p for p in models.values() if p is not None}:
-        NumpyModel.load(path)
+    for (task, _), path in models.items():
+        if path is not None:
+            load_model(path, get_task(task))  # read once per process, and cached
     return models
 
 

@@ -116,7 +116,7 @@ def load(directory: Path | str) -> tuple[Model, dict, Calibration]:
 def resume_settings(config: LearnConfig) -> dict:
     """The settings a resumed run must share with the run it continues: all but how long
     it runs, how often it logs and saves, and where."""
-    settings = asdict(config)
+    settings = json.loads(json.dumps(asdict(config)))  # as state.json gives them back
     for name in ("steps", "log_every", "save_every", "device"):
         settings.pop(name)
     return settings

@@ -14,7 +14,7 @@ class LearnConfig:
     # Networks.
     # Units per hidden layer. 128, not 256: the assistance evaluates the actor and both
     # critics every policy tick, and 3x128 weights (0.5 MB) stay in a core's L2 where
-    # 3x256 (1.8 MB) do not; held-out failure prediction is about the same (README).
+    # 3x256 (1.8 MB) do not; held-out failure prediction is about the same (docs/results.md).
     hidden: int = 128
     depth: int = 3  # hidden layers per MLP (critic trunks and actor)
     # Bellman target y = r + gamma * Q_target(s', a'_data). With r = +-1 at every step,
@@ -36,7 +36,7 @@ class LearnConfig:
     # Actor: -Q(s, pi(s)) / mean|Q| + lambda_anchor ||pi(s) - a_tele||^2 + beta ||pi(s)||^2,
     # actions in normalised units; dividing Q by its batch mean magnitude makes the
     # anchor weight mean the same on every task. 0.3, chosen on validation operators: guided
-    # by its actor, more peg insertions succeeded than with 1 or 0.1 (README, closed loop).
+    # by its actor, more peg insertions succeeded than with 1 or 0.1 (docs/results.md).
     actor_lr: float = 1e-4
     lambda_anchor: float = 0.3
     beta: float = 1e-3
@@ -45,6 +45,11 @@ class LearnConfig:
     q_low_quantile: float = 0.02
     q_high_quantile: float = 0.98
     tau_quantile: float = 0.05
+    # Data: the features that make the observation (side by side, in this order) and the
+    # action. A dataset recorded elsewhere may have no environment state: then
+    # ``--observation-keys observation.state``.
+    observation_keys: tuple[str, ...] = ("observation.state", "observation.environment_state")
+    action_key: str = "action"
     # Training loop.
     batch_size: int = 256
     steps: int = 20_000
@@ -73,7 +78,16 @@ class LearnConfig:
         need(self.n_perturbed >= 0, "n_perturbed", ">= 0")
         need(0.0 <= self.polyak < 1.0, "polyak", "in [0, 1)")
         need(0.0 < self.heldout_fraction < 1.0, "heldout_fraction", "in (0, 1)")
-        need(self.device in ("cpu", "cuda"), "device", "cpu or cuda")
+        for name in ("target_period", "save_every"):
+            need(getattr(self, name) >= 1, name, ">= 1")
+        for name in ("critic_lr", "actor_lr"):
+            need(getattr(self, name) > 0, name, "> 0")
+        for name in ("q_low_quantile", "q_high_quantile", "tau_quantile"):
+            need(0.0 <= getattr(self, name) <= 1.0, name, "in [0, 1]")
+        need(self.q_low_quantile < self.q_high_quantile, "q_low_quantile", "< q_high_quantile")
+        need(self.seed >= 0, "seed", ">= 0")
+        need(self.device.split(":")[0] in ("cpu", "cuda"), "device", "cpu, cuda or cuda:N")
+        need(len(self.observation_keys) > 0, "observation_keys", "at least one feature")
 
     @property
     def q_bound(self) -> float:

@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from safetensors import SafetensorError
 from safetensors.numpy import load_file
 
 from teleguide.errors import CheckpointError
@@ -92,14 +93,15 @@ class NumpyModel:
         directory = Path(directory)
         config = _read_json(directory / "config.json")
         calibration_path = directory / "calibration.json"
+        data = _read_json(calibration_path)
         try:
-            calibration = Calibration.from_dict(_read_json(calibration_path))
+            calibration = Calibration.from_dict(data)
         except CheckpointError as error:
             raise CheckpointError(f"{calibration_path}: {error}") from None
         weights_path = directory / "model.safetensors"
         try:
             weights = load_file(weights_path)
-        except Exception as error:  # safetensors raises its own error types
+        except (SafetensorError, OSError) as error:
             raise CheckpointError(f"{weights_path}: unreadable safetensors ({error})") from None
         try:
             return cls(weights, float(config["q_bound"]), calibration)

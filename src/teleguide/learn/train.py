@@ -211,8 +211,16 @@ def _setup(
     out.mkdir(parents=True, exist_ok=True)
     dataset = load_dataset(dataset_dir, labels=labels)
     train_ids, held_ids = split_episodes(dataset, config.heldout_fraction, config.seed)
-    train_t = build_transitions(dataset, config.horizon, episodes=train_ids)
-    held_t = build_transitions(dataset, config.horizon, episodes=held_ids)
+    train_t, held_t = (
+        build_transitions(
+            dataset,
+            config.horizon,
+            observation_keys=config.observation_keys,
+            action_key=config.action_key,
+            episodes=ids,
+        )
+        for ids in (train_ids, held_ids)
+    )
     torch.manual_seed(config.seed)
     device = config.device
     if device.startswith("cuda") and not torch.cuda.is_available():
@@ -309,8 +317,8 @@ def _finish(run: _Run, dataset_dir: Path | str, config: LearnConfig) -> dict:
             "train_episodes": run.train_ids,
             "heldout_episodes": run.held_ids,
             "fps": run.dataset.fps,
-            "observation_keys": ["observation.state", "observation.environment_state"],
-            "action_key": "action",
+            "observation_keys": list(config.observation_keys),
+            "action_key": config.action_key,
             "tasks": sorted({str(e.get("task", "")) for e in run.dataset.episodes}),
         },
     )

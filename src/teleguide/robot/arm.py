@@ -76,7 +76,7 @@ _XARM7_RANGE = (
 XARM7 = ArmParams(
     name="xarm7",
     mdh=XARM7_MDH,
-    # UFACTORY published link masses (SPEC 2).
+    # UFACTORY's published link masses ("Kinematic and Dynamic Parameters of xArm 7").
     link_mass=(2.177, 1.716, 1.485, 1.574, 1.209, 1.214, 0.17),
     # Centres of mass after UFACTORY's published inertial frames for the xArm 7.
     link_com=(

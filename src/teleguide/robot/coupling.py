@@ -11,16 +11,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from teleguide.arms import N_JOINTS
+
 
 @dataclass(frozen=True)
 class JointCoupling:
     """Per-joint map from leader to follower angles, and back."""
 
-    signs: tuple[float, ...] = (1.0,) * 7
-    scales: tuple[float, ...] = (1.0,) * 7
-    offsets: tuple[float, ...] = (0.0,) * 7  # q_0, rad
-    follower_lower: tuple[float, ...] = (-np.inf,) * 7
-    follower_upper: tuple[float, ...] = (np.inf,) * 7
+    signs: tuple[float, ...] = (1.0,) * N_JOINTS
+    scales: tuple[float, ...] = (1.0,) * N_JOINTS
+    offsets: tuple[float, ...] = (0.0,) * N_JOINTS  # q_0, rad
+    follower_lower: tuple[float, ...] = (-np.inf,) * N_JOINTS
+    follower_upper: tuple[float, ...] = (np.inf,) * N_JOINTS
     limit_margin: float = 0.02  # rad kept clear of the follower's limits
     # Caches set in __post_init__ from the fields above: not constructor arguments, and
     # left out of repr, equality and hashing, which the tuples above already define.

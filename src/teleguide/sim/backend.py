@@ -17,7 +17,6 @@ import numpy as np
 
 from teleguide._indexing import fast_index
 from teleguide.arms import SIDES
-from teleguide.errors import UnknownNameError
 from teleguide.robot.coupling import JointCoupling
 from teleguide.sim.scene import (
     FollowerScene,
@@ -354,7 +353,7 @@ class SimLeaderPair(Teleoperator):
         """The operator's hand on one leader: joint torques (Nm) and trigger squeeze
         (the other hand keeps what it applies)."""
         if side not in SIDES:
-            raise UnknownNameError("side", side, SIDES)
+            raise KeyError(f"unknown side {side!r}; expected one of {SIDES}")
         tau = np.asarray(joint_torque, dtype=float)
         if tau.shape != (self._n[side],):
             raise ValueError(f"hand torque has shape {tau.shape}, expected ({self._n[side]},)")

@@ -60,10 +60,16 @@ class CollectConfig:
         check_name("task", self.task, TASKS)
         check_name("method", self.method, METHODS)
         check_name("operators", self.operators, POPULATIONS)
-        if self.episodes < 1 or self.workers < 1:
+        if self.episodes < 1 or self.workers < 1 or self.seed < 0:
             raise ConfigError(
-                f"episodes and workers must be >= 1; got {self.episodes} and {self.workers}"
+                f"CollectConfig needs episodes and workers >= 1 and seed >= 0; got "
+                f"{self.episodes}, {self.workers}, {self.seed}"
             )
+        spec = get_method(self.method)
+        if spec.needs_model and self.model is None:
+            raise ConfigError(f"method {self.method} needs --model (a checkpoint folder)")
+        if self.explore_std > 0 and not spec.has_leader:
+            raise ConfigError(f"method {self.method} has no leader arm to add exploration to")
         _ = self.exploration  # building it checks its values
 
 
@@ -109,8 +115,9 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     task = get_task(config.task)
     fps = round(1.0 / SessionConfig().policy_dt)
     assisted = get_method(config.method).needs_model
-    writer = DatasetWriter(out, fps, features(task.feature_names(), assisted=assisted))
+    # Provenance first: a missing checkpoint is refused before the folder is made.
     made_by = {"code": code_fingerprint(), "model": model_fingerprint(config.model)}
+    writer = DatasetWriter(out, fps, features(task.feature_names(), assisted=assisted))
     # Episodes record their exploration themselves; a folder keeps one setting.
     _check_made_by(out, writer.episodes, {**made_by, **config.exploration.record()})
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}

@@ -21,6 +21,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from teleguide.arms import N_JOINTS
 from teleguide.errors import check_name
 from teleguide.robot.coupling import JointCoupling
 from teleguide.robot.kinematics import ArmKinematics
@@ -155,8 +156,8 @@ class ArmOperator:
         self.bias = rng.normal(0, params.bias_std, 3)
         self.bias[0] += rng.normal(0, params.depth_bias_std)  # depth is along x here
         # Tremor: a few sinusoids in 8-12 Hz with random phases, summed per joint.
-        self._tremor_f = rng.uniform(8, 12, size=(3, 7))
-        self._tremor_phase = rng.uniform(0, 2 * np.pi, size=(3, 7))
+        self._tremor_f = rng.uniform(8, 12, size=(3, N_JOINTS))
+        self._tremor_phase = rng.uniform(0, 2 * np.pi, size=(3, N_JOINTS))
         self._tremor_w = 2 * np.pi * self._tremor_f  # rad/s
         self._tremor_gain = params.tremor / math.sqrt(3)  # three sinusoids, one RMS
         self._grip_shift = rng.normal(0, params.grasp_timing_std, len(script))
@@ -167,12 +168,12 @@ class ArmOperator:
         self.q_int: np.ndarray | None = None
         self.intent_period = 0.01  # s
         self._seg_goal_q: np.ndarray | None = None
-        self._path = np.zeros((1, 7))
-        self._goal_shift = np.zeros(7)
+        self._path = np.zeros((1, N_JOINTS))
+        self._goal_shift = np.zeros(N_JOINTS)
         self._tau = self._seg_T = 0.0  # progress along the current segment, its duration
         # Unit direction (leader joints) the hand means to travel in now: what it pushes
         # along when something blocks it.
-        self.travel = np.zeros(7)
+        self.travel = np.zeros(N_JOINTS)
         self._t_last = 0.0
         self._next_look = 0.0
 
@@ -323,10 +324,10 @@ class Hands:
         self.stiffness = np.array([[a.p.stiffness] for a in arms])
         self.damping = np.array([[a.p.damping] for a in arms])
         self._reaction = np.array([max(a.p.haptic_reaction, 1e-3) for a in arms])
-        self._previous, self._target = np.zeros((n, 7)), np.zeros((n, 7))
-        self._torque, self._felt = np.zeros((n, 7)), np.zeros(n)
+        self._previous, self._target = np.zeros((n, N_JOINTS)), np.zeros((n, N_JOINTS))
+        self._torque, self._felt = np.zeros((n, N_JOINTS)), np.zeros(n)
         self._push = np.zeros(n)
-        self._travel = np.zeros((n, 7))  # each arm's direction of travel, unit rows
+        self._travel = np.zeros((n, N_JOINTS))  # each arm's direction of travel, unit rows
         self._travel_peak = np.zeros(n)  # max |travel| per row
         self._t_last = 0.0  # when the arms last planned (they plan together)
         self._planned = False

@@ -15,10 +15,21 @@ from pathlib import Path
 import mujoco
 
 import teleguide
+from teleguide.errors import CheckpointError
 
 # The packages (and the one module of another) whose code decides what happens in an
 # episode; the schema builds the observation the assistance reads.
-EPISODE_SOURCES = ("sim", "robot", "teleop", "assist", "data/schema.py")
+EPISODE_SOURCES = (
+    "sim",
+    "robot",
+    "teleop",
+    "assist",
+    "arms.py",
+    "_indexing.py",
+    "data/schema.py",
+    "learn/export.py",  # the assisted methods' forward pass
+    "learn/calibration.py",
+)
 MODEL_FILES = ("model.safetensors", "calibration.json")
 
 
@@ -42,5 +53,8 @@ def model_fingerprint(directory: Path | str | None) -> str:
         return ""
     digest = hashlib.sha256()
     for name in MODEL_FILES:
-        digest.update((Path(directory) / name).read_bytes())
+        path = Path(directory) / name
+        if not path.is_file():
+            raise CheckpointError(f"{path}: file is missing")
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:12]

@@ -186,7 +186,9 @@ class EpisodeRun:
         return self.monitor.check(frame.t, platform.data) is not None
 
     def run(self) -> Episode:
-        """Run to success, failure or time-out."""
+        """Run to success, failure or time-out (once: the platform is the episode's)."""
+        if self.servo_hook in self.session.servo_hooks:
+            raise RuntimeError("an EpisodeRun runs once; make a new one for another episode")
         session = self.session
         session.servo_hooks.append(self.servo_hook)
         session.policy_hooks.append(self.policy_hook)
@@ -230,7 +232,7 @@ def run_episode(
     if exploration.std > 0 and not spec.has_leader:
         raise ConfigError(f"{method!r} has no leader arm to perturb")
     task = get_task(task_name, scene)
-    loaded = _load_model(model, task) if spec.needs_model else None
+    loaded = load_model(model, task) if spec.needs_model else None
     run = EpisodeRun(
         task=task,
         spec=spec,
@@ -249,7 +251,7 @@ def run_episode(
 _MODELS: dict[str, NumpyModel] = {}
 
 
-def _load_model(path: Path | str | AssistModel | None, task: Task) -> AssistModel | None:
+def load_model(path: Path | str | AssistModel | None, task: Task) -> AssistModel | None:
     """The checkpoint at ``path`` (read once per process) or a model already in memory,
     refused unless it reads this task's observation and writes the platform's action."""
     if path is None:

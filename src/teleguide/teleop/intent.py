@@ -14,8 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from teleguide.arms import SIDES
-from teleguide.errors import UnknownNameError
+from teleguide.arms import N_JOINTS, SIDES
 from teleguide.robot.coupling import JointCoupling
 from teleguide.robot.kinematics import ArmKinematics, IKConfig
 from teleguide.teleop.interfaces import Teleoperator, check_keys
@@ -53,7 +52,7 @@ class IntentTeleoperator(Teleoperator):
         self.intent = {s: np.array(q_home[s], dtype=float) for s in SIDES}
         self.grip = dict.fromkeys(SIDES, 0.0)
         self._out = {s: self.intent[s].copy() for s in SIDES}
-        self._vel = {s: np.zeros(7) for s in SIDES}
+        self._vel = {s: np.zeros(N_JOINTS) for s in SIDES}
         self.t = 0.0
         if vr is not None:
             self._kin = {s: ArmKinematics() for s in SIDES}
@@ -75,7 +74,7 @@ class IntentTeleoperator(Teleoperator):
     def set_intent(self, side: str, q_leader: np.ndarray, grip: float) -> None:
         """The operator's intended leader-space angles and trigger closure now."""
         if side not in SIDES:
-            raise UnknownNameError("side", side, SIDES)
+            raise KeyError(f"unknown side {side!r}; expected one of {SIDES}")
         if np.isfinite(q_leader).all():
             self.intent[side][:] = q_leader
         if np.isfinite(grip):

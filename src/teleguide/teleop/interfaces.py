@@ -15,7 +15,6 @@ from collections.abc import Mapping
 import numpy as np
 
 from teleguide.arms import N_JOINTS, SIDES
-from teleguide.errors import UnknownNameError
 
 
 def bimanual_features(per_arm: Mapping[str, int]) -> dict[str, tuple[int, ...]]:
@@ -87,7 +86,7 @@ def check_keys(
     """Raise a clear error for unknown keys or wrong shapes; missing keys are allowed."""
     for key, value in given.items():
         if key not in expected:
-            raise UnknownNameError(f"{what} key", key, sorted(expected))
+            raise KeyError(f"unknown {what} key {key!r}; expected one of {sorted(expected)}")
         shape = value.shape if isinstance(value, np.ndarray) else np.shape(value)
         if shape != expected[key] and not (shape == () and expected[key] == (1,)):
             raise ValueError(f"{what} {key!r} has shape {shape}, expected {expected[key]}")

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from teleguide.arms import SIDES
+from teleguide.arms import N_JOINTS, SIDES
 from teleguide.errors import ConfigError, check_name
 from teleguide.robot.coupling import JointCoupling
 from teleguide.teleop.gravity import GravityCompensation
@@ -99,7 +99,7 @@ class Factr(Gello):
         hz = config.filter_hz
         self._alpha = 1.0 if hz <= 0 else 1.0 - np.exp(-2 * np.pi * hz * config.servo_dt)
         # Both arms as rows of one array: the filter and dead-band are a few NumPy calls.
-        self._filtered = np.zeros((len(SIDES), 7))
+        self._filtered = np.zeros((len(SIDES), N_JOINTS))
         self.filtered = {side: self._filtered[i] for i, side in enumerate(SIDES)}  # views
         self._raw = np.zeros_like(self._filtered)
         self._clipped = np.zeros_like(self._filtered)
@@ -232,7 +232,7 @@ class Exploring(TeleopMethod):
         # Innovation scale that makes the filtered noise's stationary std equal ``std``.
         self._gain = config.std * np.sqrt(1.0 - (1.0 - self._a) ** 2)
         self._bound = config.limit * config.std
-        self.torque = np.zeros((len(SIDES), 7))
+        self.torque = np.zeros((len(SIDES), N_JOINTS))
         self._noise = np.zeros_like(self.torque)
 
     def leader_torque(self, leader, follower, out) -> None:

@@ -9,13 +9,13 @@ the same row instead of checking names. Add a method here and every command know
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, get_args
 
 from teleguide.errors import ConfigError, check_name
 
 # Torque laws on a leader arm (built by :func:`teleguide.teleop.methods.make_leader_law`).
 LeaderLaw = Literal["passive", "gello", "factr"]
-LEADER_LAWS: tuple[LeaderLaw, ...] = ("passive", "gello", "factr")
+LEADER_LAWS: tuple[LeaderLaw, ...] = get_args(LeaderLaw)
 # How value-guided assistance acts: torque on the leaders, or mixing the commands.
 Assist = Literal["guided", "blend"]
 
@@ -57,7 +57,7 @@ class MethodSpec:
         return self.assist is not None
 
 
-METHODS = {  # name -> MethodSpec, in the result table's row order
+METHODS = {  # name -> MethodSpec
     spec.name: spec
     for spec in (
         MethodSpec(
@@ -123,6 +123,11 @@ METHODS = {  # name -> MethodSpec, in the result table's row order
     )
 }
 BASELINES = tuple(name for name, spec in METHODS.items() if not spec.needs_model)
+
+
+def list_methods() -> dict[str, str]:
+    """Method name -> one-line description."""
+    return {name: spec.description for name, spec in METHODS.items()}
 
 
 def get_method(name: str) -> MethodSpec:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from teleguide.arms import SIDES
+from teleguide.arms import N_JOINTS, SIDES
 from teleguide.errors import ConfigError
 from teleguide.robot.coupling import JointCoupling, StackedCoupling
 from teleguide.teleop.interfaces import Robot, Teleoperator
@@ -99,8 +99,8 @@ class Session:
         # velocity entries are views of its rows.
         n = len(_KEYS)
         self._stacked = StackedCoupling([self.couplings[s] for s, _, _, _ in _KEYS])
-        self._leader_pos, self._leader_vel = np.zeros((n, 7)), np.zeros((n, 7))
-        self._q_des, self._velocity, self._sent = (np.zeros((n, 7)) for _ in range(3))
+        self._leader_pos, self._leader_vel = np.zeros((n, N_JOINTS)), np.zeros((n, N_JOINTS))
+        self._q_des, self._velocity, self._sent = (np.zeros((n, N_JOINTS)) for _ in range(3))
         for i, (_, _, vel, _) in enumerate(_KEYS):
             self._command[vel] = self._velocity[i]
         self._q_cmd: np.ndarray | None = None
@@ -109,7 +109,7 @@ class Session:
         self.ticks = 0
         self._servo_per_policy = self.config.servo_per_policy
         # Running sum of the velocity commands over the open policy period.
-        self._period_sum = np.zeros((n, 7))
+        self._period_sum = np.zeros((n, N_JOINTS))
         self._period_ticks = 0
 
     def follower_command(
