@@ -31,7 +31,12 @@ def main() -> None:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     with tempfile.TemporaryDirectory() as tmp:
         config = CollectConfig(
-            args.task, args.method, args.episodes, args.operators, seed=0, out=Path(tmp)
+            task=args.task,
+            method=args.method,
+            episodes=args.episodes,
+            operators=args.operators,
+            seed=0,
+            out=Path(tmp),
         )
         start = time.perf_counter()
         summary = collect(config, progress=False)
