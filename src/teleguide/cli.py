@@ -157,7 +157,17 @@ def train(
     from teleguide.learn.train import train as run
 
     metrics = run(dataset, out, config, labels=labels)
-    keys = ("auroc_q", "auroc_aux", "lead_time_median_s", "false_alarm_rate", "heldout_episodes")
+    keys = (
+        "auroc_q",
+        "auroc_aux",
+        "risk",
+        "time_matched_auroc",
+        "early_auroc_0_5s",
+        "early_auroc_1s",
+        "lead_time_median_s",
+        "false_alarm_rate",
+        "heldout_episodes",
+    )
     print(dumps({k: metrics[k] for k in keys}, indent=2))
 
 

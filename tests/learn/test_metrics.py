@@ -5,7 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from teleguide.learn.metrics import auroc, lead_time, longest_warning, warning_quality
+from teleguide.learn.metrics import (
+    auroc,
+    early_auroc,
+    lead_time,
+    longest_warning,
+    sustained_peak,
+    threshold_for_false_alarms,
+    time_matched_auroc,
+    warning_quality,
+)
 
 
 def test_auroc_known_values():
@@ -34,3 +43,67 @@ def test_false_alarms_need_a_long_enough_warning():
     assert q.false_alarm_rate == pytest.approx(1 / 3)
     assert q.lead_time_median_s == pytest.approx(0.9)
     assert q.auroc > 0.8
+
+
+def _episodes(rng, n_success=12, n_failed=8, fps=25):
+    """Successful episodes of 15-20 s and failed ones that fail at 8-14 s."""
+    lengths = [int(rng.uniform(15, 20) * fps) for _ in range(n_success)]
+    fails = [int(rng.uniform(8, 14) * fps) for _ in range(n_failed)]
+    return lengths, fails
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_time_alone_scores_exactly_one_half_when_time_matched(seed):
+    """Any risk that is a function of time since the start only: failures come late in
+    their episodes, so the frame-level AUROC rewards it, and the time-matched one cannot."""
+    rng, fps, horizon = np.random.default_rng(seed), 25, 25
+    lengths, fails = _episodes(rng)
+    clock = [np.arange(n) / fps for n in lengths] + [np.arange(f + 1) / fps for f in fails]
+    frames = [None] * len(lengths) + fails
+    assert time_matched_auroc(clock, frames, horizon, fps) == 0.5
+    squared = [c**2 for c in clock]  # any monotone function of time, too
+    assert time_matched_auroc(squared, frames, horizon, fps) == 0.5
+    assert early_auroc(clock, frames, 0.5, fps) == 0.5
+    assert early_auroc(clock, frames, 1.0, fps) == 0.5
+
+
+def test_a_perfect_warning_scores_one_and_a_late_one_loses_its_lead():
+    rng, fps, horizon = np.random.default_rng(3), 25, 25
+    lengths, fails = _episodes(rng)
+    quiet = [np.zeros(n) for n in lengths]
+
+    def warned(f: int, start: int) -> np.ndarray:
+        risk = np.zeros(f + 1)
+        risk[start:] = 1.0
+        return risk
+
+    frames = [None] * len(lengths) + fails
+    perfect = quiet + [warned(f, f - horizon) for f in fails]
+    q = warning_quality(perfect, frames, 0.5, horizon, fps)
+    assert q.auroc == q.time_matched_auroc == q.early_auroc_0_5s == q.early_auroc_1s == 1.0
+    assert q.lead_time_median_s == pytest.approx(horizon / fps) and q.false_alarm_rate == 0.0
+    late = quiet + [warned(f, f - horizon + 1) for f in fails]  # one frame later
+    q_late = warning_quality(late, frames, 0.5, horizon, fps)
+    assert q_late.lead_time_median_s == pytest.approx((horizon - 1) / fps)
+    assert q_late.early_auroc_1s == 0.5  # quiet at the lead: tied with every success
+    assert q_late.early_auroc_0_5s == 1.0
+
+
+def test_the_threshold_meets_the_false_alarm_target_on_the_episodes_it_was_set_on():
+    rng, fps = np.random.default_rng(4), 25
+    risks = [np.clip(rng.normal(0.2, 0.1, 400), 0, 1) for _ in range(50)]
+    for r in risks[:10]:  # ten noisy episodes, with a long high stretch each
+        r[100:140] = rng.uniform(0.6, 0.9)
+    for target in (0.0, 0.1, 0.2, 0.5):
+        thr = threshold_for_false_alarms(risks, target, fps)
+        rate = np.mean([longest_warning(r, thr) > 0.5 * fps for r in risks])
+        assert rate <= target
+        lower = np.nextafter(thr, -np.inf)  # any lower threshold warns more
+        assert np.mean([longest_warning(r, lower) > 0.5 * fps for r in risks]) > target
+
+
+def test_sustained_peak_is_the_highest_level_held_long_enough():
+    risk = np.array([0.0, 0.9, 0.2, 0.7, 0.8, 0.6, 0.1])
+    assert sustained_peak(risk, 2) == 0.6  # 0.7, 0.8, 0.6 stay above 0.6- for 3 frames
+    assert sustained_peak(risk, 0) == 0.9
+    assert sustained_peak(risk, 9) == float("-inf")

@@ -13,6 +13,7 @@ from safetensors.torch import load_file
 
 from teleguide.errors import CheckpointError
 from teleguide.learn.cql import CQL
+from teleguide.learn.risk import Risk
 from teleguide.learn.train import train
 
 
@@ -35,17 +36,26 @@ def test_outputs_and_determinism(collected, tmp_path, tiny):
         "metrics.json",
         "losses.csv",
         "scores.png",
+        "risk.json",
     ):
         assert (out / name).exists(), name
     on_disk = json.loads((out / "metrics.json").read_text())
+    scored = ("time_matched_auroc", "early_auroc_0_5s", "early_auroc_1s")
     for key in (
         "auroc_q",
         "auroc_aux",
+        "risk",
+        *scored,
         "lead_time_median_s",
         "false_alarm_rate",
         "heldout_episodes",
     ):
         assert key in on_disk
+    assert on_disk["risk"] == "combined"
+    assert set(on_disk["risks"]) == {"q", "aux", "combined", "combined_uncertain"}
+    for entry in (*on_disk["risks"].values(), *on_disk["references"].values()):
+        assert {*scored, "lead_time_median_s", "false_alarm_rate", "threshold"} <= set(entry)
+    assert Risk.from_dict(json.loads((out / "risk.json").read_text())).name == "combined"
     assert on_disk["heldout_episodes"] == metrics["heldout_episodes"] >= 1
     rows = list(csv.DictReader((out / "losses.csv").read_text().splitlines()))
     assert [int(r["step"]) for r in rows] == [5, 10, 15, 20]
@@ -130,6 +140,10 @@ def test_cli_train_prints_the_metrics(collected, tmp_path, monkeypatch, capsys):
     assert set(printed) == {
         "auroc_q",
         "auroc_aux",
+        "risk",
+        "time_matched_auroc",
+        "early_auroc_0_5s",
+        "early_auroc_1s",
         "lead_time_median_s",
         "false_alarm_rate",
         "heldout_episodes",

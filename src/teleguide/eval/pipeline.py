@@ -70,7 +70,8 @@ def run_pipeline(config: PipelineConfig, progress: bool = True) -> dict:
     for path, metrics in trained:
         print(
             f"  {Path(path).name}: AUROC(1-Q~) {metrics['auroc_q']:.3f}, AUROC(aux) "
-            f"{metrics['auroc_aux']:.3f}, lead {metrics['lead_time_median_s']:.2f} s, "
+            f"{metrics['auroc_aux']:.3f}; risk {metrics['risk']}: time-matched AUROC "
+            f"{metrics['time_matched_auroc']:.3f}, lead {metrics['lead_time_median_s']:.2f} s, "
             f"false alarms {metrics['false_alarm_rate']:.2f}",
             flush=True,
         )

@@ -205,8 +205,9 @@ def write_report(config: EvalConfig, trials: list[TrialRecord]) -> dict:
             "",
             "## Critic on held-out episodes (from each model's metrics.json)",
             "",
-            "| model | AUROC 1-Q~ | AUROC aux | lead time median (s) | false alarms |",
-            "|---|---|---|---|---|",
+            "| model | AUROC 1-Q~ | AUROC aux | risk | time-matched AUROC | lead time median (s) "
+            "| false alarms |",
+            "|---|---|---|---|---|---|---|",
         ]
         for path in sorted(Path(config.models).glob("*/metrics.json")):
             m = json.loads(path.read_text())
@@ -215,10 +216,12 @@ def write_report(config: EvalConfig, trials: list[TrialRecord]) -> dict:
                 for k, digits in (
                     ("auroc_q", 3),
                     ("auroc_aux", 3),
+                    ("time_matched_auroc", 3),
                     ("lead_time_median_s", 2),
                     ("false_alarm_rate", 2),
                 )
             ]
+            cells.insert(2, str(m.get("risk", "q")))
             lines.append(f"| {path.parent.name} | {' | '.join(cells)} |")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     return data

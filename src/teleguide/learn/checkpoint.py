@@ -117,7 +117,9 @@ def resume_settings(config: LearnConfig) -> dict:
     """The settings a resumed run must share with the run it continues: all but how long
     it runs, how often it logs and saves, and where."""
     settings = json.loads(json.dumps(asdict(config)))  # as state.json gives them back
-    for name in ("steps", "log_every", "save_every", "device"):
+    # How long, how often, where, and how the held-out episodes are scored after training.
+    metrics_only = ("risk", "risk_uncertainty", "risk_smoothing_s", "false_alarm_target")
+    for name in ("steps", "log_every", "save_every", "device", *metrics_only):
         settings.pop(name)
     return settings
 

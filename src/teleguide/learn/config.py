@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from teleguide.errors import ConfigError
 
@@ -45,6 +46,17 @@ class LearnConfig:
     q_low_quantile: float = 0.02
     q_high_quantile: float = 0.98
     tau_quantile: float = 0.05
+    # The failure warning (learn/risk.py): which risk, its low-pass time constant (s),
+    # whether Q-trunk disagreement beyond the training data's raises it, and the share of
+    # training successes allowed a warning longer than 0.5 s, which sets its threshold.
+    # "combined" is chosen before any measurement: it contains the other two.
+    risk: Literal["q", "aux", "combined"] = "combined"
+    risk_uncertainty: bool = False
+    risk_smoothing_s: float = 0.2
+    false_alarm_target: float = 0.10
+    # Episodes held out for the metrics: a seeded share of each outcome, or (when set)
+    # every episode of one operator skill, to measure a shift in the population.
+    heldout_skill: str | None = None
     # Data: the features that make the observation (side by side, in this order) and the
     # action. A dataset recorded elsewhere may have no environment state: then
     # ``--observation-keys observation.state``.
@@ -88,6 +100,9 @@ class LearnConfig:
         need(self.seed >= 0, "seed", ">= 0")
         need(self.device.split(":")[0] in ("cpu", "cuda"), "device", "cpu, cuda or cuda:N")
         need(len(self.observation_keys) > 0, "observation_keys", "at least one feature")
+        need(self.risk in ("q", "aux", "combined"), "risk", "q, aux or combined")
+        need(self.risk_smoothing_s >= 0, "risk_smoothing_s", ">= 0")
+        need(0.0 <= self.false_alarm_target < 1.0, "false_alarm_target", "in [0, 1)")
 
     @property
     def q_bound(self) -> float:

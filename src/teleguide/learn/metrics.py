@@ -8,7 +8,7 @@ A warning is the risk above its threshold (``1 - tau`` for the critic).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -53,21 +53,104 @@ def longest_warning(risk: np.ndarray, threshold: float) -> int:
     return best
 
 
+def _rank_counts(value: float, others: np.ndarray) -> tuple[float, float]:
+    """Pairs won and tied by ``value`` against ``others``."""
+    return float(np.count_nonzero(others < value)), float(np.count_nonzero(others == value))
+
+
+def time_matched_auroc(
+    risks: list[np.ndarray],
+    failure_frames: list[int | None],
+    horizon: int,
+    fps: float,
+    window_s: float = 0.5,
+) -> float:
+    """AUROC of positive frames against successful episodes' frames at the same time since
+    start, ``+-window_s`` around it (clipped at the start, symmetric, and only from
+    successful episodes that last past it), so that time alone gives exactly 0.5."""
+    w = max(round(window_s * fps), 0)
+    successes = [
+        np.asarray(r, float) for r, f in zip(risks, failure_frames, strict=True) if f is None
+    ]
+    won = tied = pairs = 0.0
+    for risk, f in zip(risks, failure_frames, strict=True):
+        if f is None:
+            continue
+        risk = np.asarray(risk, float)
+        f = min(int(f), len(risk) - 1)
+        for j in range(max(f - horizon, 0), f + 1):
+            d = min(w, j)
+            matched = [s[j - d : j + d + 1] for s in successes if len(s) > j + d]
+            if not matched:
+                continue
+            others = np.concatenate(matched)
+            wins, ties = _rank_counts(risk[j], others)
+            won, tied, pairs = won + wins, tied + ties, pairs + others.size
+    return (won + 0.5 * tied) / pairs if pairs else float("nan")
+
+
+def early_auroc(
+    risks: list[np.ndarray], failure_frames: list[int | None], lead_s: float, fps: float
+) -> float:
+    """AUROC of each failed episode's risk ``lead_s`` before its failure frame against
+    every successful episode's risk at the same frame (failures earlier than the lead,
+    and successes shorter than that frame, take no part)."""
+    lead = round(lead_s * fps)
+    successes = [
+        np.asarray(r, float) for r, f in zip(risks, failure_frames, strict=True) if f is None
+    ]
+    won = tied = pairs = 0.0
+    for risk, f in zip(risks, failure_frames, strict=True):
+        if f is None:
+            continue
+        k = min(int(f), len(risk) - 1) - lead
+        others = np.array([s[k] for s in successes if len(s) > k]) if k >= 0 else np.zeros(0)
+        if not others.size:
+            continue
+        wins, ties = _rank_counts(float(np.asarray(risk, float)[k]), others)
+        won, tied, pairs = won + wins, tied + ties, pairs + others.size
+    return (won + 0.5 * tied) / pairs if pairs else float("nan")
+
+
+def sustained_peak(risk: np.ndarray, frames: int) -> float:
+    """The highest threshold the risk stays above for more than ``frames`` frames in a
+    row (the largest minimum over windows of ``frames + 1``); -inf if shorter."""
+    risk = np.asarray(risk, float)
+    k = int(frames) + 1
+    if len(risk) < k:
+        return float("-inf")
+    windows = np.lib.stride_tricks.sliding_window_view(risk, k)
+    return float(windows.min(axis=1).max())
+
+
+def threshold_for_false_alarms(
+    success_risks: list[np.ndarray], target: float, fps: float, false_alarm_s: float = 0.5
+) -> float:
+    """The lowest threshold at which at most ``target`` of these successful episodes are
+    warned for longer than ``false_alarm_s`` (a warning is the risk *above* it)."""
+    if not success_risks:
+        return 0.5
+    frames = int(false_alarm_s * fps)
+    peaks = np.sort([sustained_peak(r, frames) for r in success_risks])
+    allowed = int(np.floor(target * len(peaks) + 1e-9))  # episodes that may stay above
+    return float(peaks[len(peaks) - 1 - allowed]) if allowed < len(peaks) else float("-inf")
+
+
 @dataclass(frozen=True)
 class WarningQuality:
-    """One score's figures on the held-out episodes."""
+    """One risk's figures on the held-out episodes."""
 
-    auroc: float
+    auroc: float  # frame level
+    time_matched_auroc: float
+    early_auroc_0_5s: float
+    early_auroc_1s: float
     lead_time_median_s: float
     false_alarm_rate: float
+    threshold: float
 
     def to_dict(self) -> dict:
         """JSON-ready."""
-        return {
-            "auroc": self.auroc,
-            "lead_time_median_s": self.lead_time_median_s,
-            "false_alarm_rate": self.false_alarm_rate,
-        }
+        return asdict(self)
 
 
 def warning_quality(
@@ -78,8 +161,9 @@ def warning_quality(
     fps: float,
     false_alarm_s: float = 0.5,
 ) -> WarningQuality:
-    """AUROC, median lead time over failed episodes, and the fraction of successful
-    episodes warned for longer than ``false_alarm_s``."""
+    """Every figure of one risk: frame-level, time-matched and early-warning AUROC, the
+    median lead time over failed episodes, and the share of successful episodes warned
+    for longer than ``false_alarm_s``."""
     pos, neg, leads, alarms = [], [], [], []
     for risk, f in zip(risks, failure_frames, strict=True):
         risk = np.asarray(risk, float)
@@ -92,8 +176,12 @@ def warning_quality(
             leads.append(lead_time(risk, f, threshold, fps))
     return WarningQuality(
         auroc=auroc(np.concatenate(pos) if pos else [], np.concatenate(neg) if neg else []),
+        time_matched_auroc=time_matched_auroc(risks, failure_frames, horizon, fps),
+        early_auroc_0_5s=early_auroc(risks, failure_frames, 0.5, fps),
+        early_auroc_1s=early_auroc(risks, failure_frames, 1.0, fps),
         lead_time_median_s=float(np.median(leads)) if leads else float("nan"),
         false_alarm_rate=float(np.mean(alarms)) if alarms else float("nan"),
+        threshold=float(threshold),
     )
 
 

@@ -120,6 +120,14 @@ class Model(nn.Module):
         return torch.minimum(q1, q2), torch.sigmoid(logit)
 
     @torch.no_grad()
+    def heads(
+        self, s: torch.Tensor, a: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Raw observations and actions -> ``Q1``, ``Q2`` and the failure probability."""
+        q1, q2, logit = self.critic(self.norm.obs(s), self.norm.act(a))
+        return q1, q2, torch.sigmoid(logit)
+
+    @torch.no_grad()
     def act(self, s: torch.Tensor) -> torch.Tensor:
         """Raw observation -> the actor's action."""
         return self.norm.unact(self.actor(self.norm.obs(s)))

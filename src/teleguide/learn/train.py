@@ -17,14 +17,14 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from teleguide.data.lerobot import write_json
 from teleguide.data.reader import Dataset, load_dataset
 from teleguide.data.transitions import Transitions, build_transitions
 from teleguide.errors import ConfigError
-from teleguide.learn import checkpoint
-from teleguide.learn.calibration import Calibration, calibrate
+from teleguide.learn import checkpoint, heldout
+from teleguide.learn.calibration import calibrate
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.cql import CQL
-from teleguide.learn.metrics import plot_scores, warning_quality
 from teleguide.learn.networks import Model
 from teleguide.strict_json import dumps
 
@@ -44,6 +44,20 @@ def split_episodes(dataset: Dataset, fraction: float, seed: int) -> tuple[list[i
     return sorted(train), sorted(held)
 
 
+def split_by_skill(dataset: Dataset, skill: str) -> tuple[list[int], list[int]]:
+    """Training episodes (every other skill) and held-out ones (every episode of
+    ``skill``), from the episodes' ``skill`` metadata."""
+    held = sorted(int(e["episode_index"]) for e in dataset.episodes if e.get("skill") == skill)
+    train = sorted(int(e["episode_index"]) for e in dataset.episodes if e.get("skill") != skill)
+    if not held or not train:
+        skills = sorted({str(e.get("skill", "unrecorded")) for e in dataset.episodes})
+        raise ConfigError(
+            f"LearnConfig.heldout_skill {skill!r} leaves no training or no held-out episodes "
+            f"in {dataset.root} (its skills: {', '.join(skills)})"
+        )
+    return train, held
+
+
 def _tensors(t: Transitions, model: Model, device: str) -> dict[str, torch.Tensor]:
     norm = model.norm
     as_t = lambda x: torch.as_tensor(x, device=device)  # noqa: E731
@@ -57,109 +71,6 @@ def _tensors(t: Transitions, model: Model, device: str) -> dict[str, torch.Tenso
             "done": as_t(t.dones),
             "y": as_t(t.failure_soon),
         }
-
-
-def scores(model: Model, t: Transitions, batch: int = 8192) -> tuple[np.ndarray, np.ndarray]:
-    """``min(Q1, Q2)`` and the failure probability at every transition (float32)."""
-    device = next(model.parameters()).device
-    q, p = [], []
-    for i in range(0, len(t), batch):
-        s = torch.as_tensor(t.observations[i : i + batch], device=device)
-        a = torch.as_tensor(t.actions[i : i + batch], device=device)
-        qi, pi = model.score(s, a)
-        q.append(qi.cpu().numpy())
-        p.append(pi.cpu().numpy())
-    return np.concatenate(q), np.concatenate(p)
-
-
-def _logistic_reference(train: Transitions, held: Transitions, seed: int) -> tuple:
-    """A logistic-regression classifier of y^(H) on (s, a): risk on train and held-out."""
-    x = np.concatenate([train.observations, train.actions], 1).astype(np.float64)
-    mean, std = x.mean(0), x.std(0) + 1e-6
-    g = torch.Generator().manual_seed(seed)
-    xt = torch.as_tensor((x - mean) / std, dtype=torch.float32)
-    yt = torch.as_tensor(train.failure_soon)
-    w = torch.zeros(xt.shape[1], requires_grad=True)
-    b = torch.zeros(1, requires_grad=True)
-    opt = torch.optim.Adam([w, b], lr=0.05)
-    for _ in range(300):
-        idx = torch.randint(len(xt), (min(4096, len(xt)),), generator=g)
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(xt[idx] @ w + b, yt[idx])
-        loss = loss + 1e-3 * w.pow(2).sum()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-
-    def risk(t: Transitions) -> np.ndarray:
-        z = np.concatenate([t.observations, t.actions], 1)
-        x = torch.as_tensor((z - mean) / std, dtype=torch.float32)
-        with torch.no_grad():
-            return torch.sigmoid(x @ w + b).numpy()
-
-    return risk(train), risk(held)
-
-
-def _per_episode(t: Transitions, values: np.ndarray) -> list[np.ndarray]:
-    return [values[t.episode_index == e] for e in np.unique(t.episode_index)]
-
-
-def _failure_frames(dataset: Dataset, t: Transitions) -> list[int | None]:
-    episodes, lengths = np.unique(t.episode_index, return_counts=True)
-    return [
-        dataset.labels[int(e)].failure_at(int(n)) for e, n in zip(episodes, lengths, strict=True)
-    ]
-
-
-def evaluate(
-    model: Model,
-    calibration: Calibration,
-    dataset: Dataset,
-    train: Transitions,
-    held: Transitions,
-    config: LearnConfig,
-    p_train: np.ndarray,
-    out: Path | None = None,
-) -> dict:
-    """Held-out warning quality of ``1 - Q~`` and of the failure head, with the
-    time-alone and logistic-regression references; thresholds come from the training
-    successes at the calibration quantile (``p_train``: the failure head on ``train``)."""
-    fps, horizon = dataset.fps, config.horizon
-    frames = _failure_frames(dataset, held)
-    q_held, p_held = scores(model, held)
-    win = train.rewards > 0
-
-    def threshold(train_risk: np.ndarray) -> float:
-        return float(np.quantile(train_risk[win], 1.0 - config.tau_quantile))
-
-    def quality(train_risk, held_risk, thr=None):
-        thr = threshold(train_risk) if thr is None else thr
-        return warning_quality(_per_episode(held, held_risk), frames, thr, horizon, fps)
-
-    critic = quality(None, 1.0 - calibration.normalise(q_held), 1.0 - calibration.tau)
-    aux = quality(p_train, p_held)
-
-    def elapsed(t: Transitions) -> np.ndarray:
-        lengths = {e: (t.episode_index == e).sum() for e in np.unique(t.episode_index)}
-        return t.frame_index / np.array([lengths[e] for e in t.episode_index], float)
-
-    time_alone = quality(elapsed(train), elapsed(held))
-    logistic = quality(*_logistic_reference(train, held, config.seed))
-    metrics = {
-        "auroc_q": critic.auroc,
-        "auroc_aux": aux.auroc,
-        "lead_time_median_s": critic.lead_time_median_s,
-        "false_alarm_rate": critic.false_alarm_rate,
-        "heldout_episodes": len(frames),
-        "heldout_failures": sum(f is not None for f in frames),
-        "aux_head": aux.to_dict(),
-        "references": {"time_alone": time_alone.to_dict(), "logistic": logistic.to_dict()},
-        "horizon_frames": horizon,
-        "fps": fps,
-    }
-    if out is not None:
-        q_norm = [calibration.normalise(q) for q in _per_episode(held, q_held)]
-        plot_scores(q_norm, frames, calibration.tau, fps, out / "scores.png")
-    return metrics
 
 
 def train(
@@ -179,6 +90,7 @@ def train(
         torch.set_flush_denormal(False)
 
 
+RISK_FILE = "risk.json"  # the fitted warning (learn/risk.py), for the assistance
 LOSS_COLUMNS = [
     "step",
     *(f"critic_{k}" for k in ("total", "bellman", "conservative", "fail", "q_data", "q_sampled")),
@@ -210,7 +122,10 @@ def _setup(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     dataset = load_dataset(dataset_dir, labels=labels)
-    train_ids, held_ids = split_episodes(dataset, config.heldout_fraction, config.seed)
+    if config.heldout_skill is None:
+        train_ids, held_ids = split_episodes(dataset, config.heldout_fraction, config.seed)
+    else:
+        train_ids, held_ids = split_by_skill(dataset, config.heldout_skill)
     train_t, held_t = (
         build_transitions(
             dataset,
@@ -298,9 +213,8 @@ def _finish(run: _Run, dataset_dir: Path | str, config: LearnConfig) -> dict:
     episodes and write ``metrics.json``."""
     model, train_t = run.model, run.train_t
     model.eval()
-    q_train, p_train = scores(model, train_t)
     calibration = calibrate(
-        q_train,
+        heldout.scores(model, train_t)["q"],
         train_t.rewards > 0,
         config.q_low_quantile,
         config.q_high_quantile,
@@ -323,9 +237,11 @@ def _finish(run: _Run, dataset_dir: Path | str, config: LearnConfig) -> dict:
         },
     )
     checkpoint.save(run.out, model.cpu(), info, calibration)
-    metrics = evaluate(
-        model, calibration, run.dataset, train_t, run.held_t, config, p_train, run.out
+    metrics, risk = heldout.evaluate(
+        model, calibration, run.dataset, train_t, run.held_t, config, run.out
     )
+    # The warning the assistance can render, beside the calibration it is built on.
+    write_json(run.out / RISK_FILE, risk.to_dict())
     (run.out / "metrics.json").write_text(dumps(metrics, indent=2) + "\n")
     return metrics
 

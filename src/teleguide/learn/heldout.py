@@ -1,0 +1,188 @@
+"""Warning quality on held-out episodes: every risk choice, and the two references any
+reviewer asks for (a score from time alone, a logistic classifier of ``y^(H)`` on
+``(s, a)``), scored with every metric of :mod:`teleguide.learn.metrics` on the same split.
+
+Every risk, the references included, is smoothed the same way and gets its alarm
+threshold from the *training* successes, at the configured false-alarm rate; nothing is
+fitted on the held-out episodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from teleguide.data.reader import Dataset
+from teleguide.data.transitions import Transitions
+from teleguide.learn.calibration import Calibration
+from teleguide.learn.config import LearnConfig
+from teleguide.learn.metrics import (
+    auroc,
+    plot_scores,
+    threshold_for_false_alarms,
+    warning_quality,
+)
+from teleguide.learn.networks import Model
+from teleguide.learn.risk import UNCERTAINTY_QUANTILE, Risk, fit_combination
+
+
+def scores(model: Model, t: Transitions, batch: int = 8192) -> dict[str, np.ndarray]:
+    """At every transition: ``q`` = ``min(Q1, Q2)``, ``p`` the failure probability and
+    ``spread`` = ``|Q1 - Q2|`` (float32)."""
+    device = next(model.parameters()).device
+    out: dict[str, list[np.ndarray]] = {"q": [], "p": [], "spread": []}
+    for i in range(0, len(t), batch):
+        s = torch.as_tensor(t.observations[i : i + batch], device=device)
+        a = torch.as_tensor(t.actions[i : i + batch], device=device)
+        q1, q2, p = model.heads(s, a)
+        out["q"].append(torch.minimum(q1, q2).cpu().numpy())
+        out["p"].append(p.cpu().numpy())
+        out["spread"].append((q1 - q2).abs().cpu().numpy())
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def logistic_reference(
+    train: Transitions, held: Transitions, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """A logistic-regression classifier of y^(H) on (s, a): risk on train and held-out."""
+    x = np.concatenate([train.observations, train.actions], 1).astype(np.float64)
+    mean, std = x.mean(0), x.std(0) + 1e-6
+    g = torch.Generator().manual_seed(seed)
+    xt = torch.as_tensor((x - mean) / std, dtype=torch.float32)
+    yt = torch.as_tensor(train.failure_soon)
+    w = torch.zeros(xt.shape[1], requires_grad=True)
+    b = torch.zeros(1, requires_grad=True)
+    opt = torch.optim.Adam([w, b], lr=0.05)
+    for _ in range(300):
+        idx = torch.randint(len(xt), (min(4096, len(xt)),), generator=g)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(xt[idx] @ w + b, yt[idx])
+        loss = loss + 1e-3 * w.pow(2).sum()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    def risk(t: Transitions) -> np.ndarray:
+        z = np.concatenate([t.observations, t.actions], 1)
+        x = torch.as_tensor((z - mean) / std, dtype=torch.float32)
+        with torch.no_grad():
+            return torch.sigmoid(x @ w + b).numpy()
+
+    return risk(train), risk(held)
+
+
+def per_episode(t: Transitions, values: np.ndarray) -> list[np.ndarray]:
+    """``values`` (one per transition) cut into episodes, in episode order."""
+    return [values[t.episode_index == e] for e in np.unique(t.episode_index)]
+
+
+def failure_frames(dataset: Dataset, t: Transitions) -> list[int | None]:
+    """Each episode's failure frame (None for a success), in episode order."""
+    episodes, lengths = np.unique(t.episode_index, return_counts=True)
+    return [
+        dataset.labels[int(e)].failure_at(int(n)) for e, n in zip(episodes, lengths, strict=True)
+    ]
+
+
+def fit_risks(
+    calibration: Calibration, train_scores: dict[str, np.ndarray], train: Transitions, config
+) -> dict[str, Risk]:
+    """Every risk choice, fitted on the training transitions (without thresholds yet)."""
+    q_norm = calibration.normalise(train_scores["q"])
+    span = max(calibration.q_max - calibration.q_min, 1e-6)
+    reference = float(np.quantile(train_scores["spread"] / span, UNCERTAINTY_QUANTILE))
+    weights = fit_combination(q_norm, train_scores["p"], train.failure_soon)
+    base = Risk(name="q", smoothing_s=config.risk_smoothing_s)
+    return {
+        "q": base,
+        "aux": replace(base, name="aux"),
+        "combined": replace(base, name="combined", weights=weights),
+        "combined_uncertain": replace(
+            base, name="combined", weights=weights, uncertainty_ref=reference
+        ),
+    }
+
+
+def evaluate(
+    model: Model,
+    calibration: Calibration,
+    dataset: Dataset,
+    train: Transitions,
+    held: Transitions,
+    config: LearnConfig,
+    out: Path | None = None,
+) -> tuple[dict, Risk]:
+    """Held-out warning quality of every risk and reference; returns ``metrics.json``'s
+    content and the configured risk, with its threshold."""
+    fps, horizon = dataset.fps, config.horizon
+    frames = failure_frames(dataset, held)
+    train_scores, held_scores = scores(model, train), scores(model, held)
+    span = max(calibration.q_max - calibration.q_min, 1e-6)
+
+    def inputs(s: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return calibration.normalise(s["q"]), s["p"], s["spread"] / span
+
+    train_success = [bool(r[0] > 0) for r in per_episode(train, train.rewards)]
+
+    def quality(train_raw: np.ndarray, held_raw: np.ndarray, smoothing: Risk):
+        """Smooth both, set the threshold on the training successes, score held-out."""
+        train_risk = [smoothing.smooth(r, fps) for r in per_episode(train, train_raw)]
+        held_risk = [smoothing.smooth(r, fps) for r in per_episode(held, held_raw)]
+        wins = [r for r, ok in zip(train_risk, train_success, strict=True) if ok]
+        threshold = threshold_for_false_alarms(wins, config.false_alarm_target, fps)
+        return warning_quality(held_risk, frames, threshold, horizon, fps), threshold
+
+    risks = fit_risks(calibration, train_scores, train, config)
+    qualities, fitted = {}, {}
+    for name, risk in risks.items():
+        q, threshold = quality(
+            risk.raw(*inputs(train_scores)), risk.raw(*inputs(held_scores)), risk
+        )
+        qualities[name], fitted[name] = q, replace(risk, threshold=threshold)
+    smoothing = risks["q"]
+    references = {
+        "time_alone": quality(train.frame_index / fps, held.frame_index / fps, smoothing)[0],
+        "logistic": quality(*logistic_reference(train, held, config.seed), smoothing=smoothing)[0],
+    }
+    chosen_name = config.risk + ("_uncertain" if config.risk_uncertainty else "")
+    chosen = qualities[chosen_name]
+    held_q = calibration.normalise(held_scores["q"])
+    metrics = {
+        "auroc_q": auroc(*_split(1.0 - held_q, held, frames, horizon)),
+        "auroc_aux": auroc(*_split(held_scores["p"], held, frames, horizon)),
+        "risk": chosen_name,
+        "time_matched_auroc": chosen.time_matched_auroc,
+        "early_auroc_0_5s": chosen.early_auroc_0_5s,
+        "early_auroc_1s": chosen.early_auroc_1s,
+        "lead_time_median_s": chosen.lead_time_median_s,
+        "false_alarm_rate": chosen.false_alarm_rate,
+        "heldout_episodes": len(frames),
+        "heldout_failures": sum(f is not None for f in frames),
+        "aux_head": qualities["aux"].to_dict(),
+        "risks": {name: q.to_dict() for name, q in qualities.items()},
+        "references": {name: q.to_dict() for name, q in references.items()},
+        "horizon_frames": horizon,
+        "fps": fps,
+    }
+    if out is not None:
+        q_norm = per_episode(held, held_q)
+        plot_scores(q_norm, frames, calibration.tau, fps, out / "scores.png")
+    return metrics, fitted[chosen_name]
+
+
+def _split(
+    risk: np.ndarray, held: Transitions, frames: list[int | None], horizon: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Frame-level positives (the ``H`` frames up to a failure) and negatives (every frame
+    of a successful episode)."""
+    pos, neg = [], []
+    for r, f in zip(per_episode(held, risk), frames, strict=True):
+        if f is None:
+            neg.append(r)
+        else:
+            f = min(f, len(r) - 1)
+            pos.append(r[max(f - horizon, 0) : f + 1])
+    empty = np.zeros(0)
+    return (np.concatenate(pos) if pos else empty), (np.concatenate(neg) if neg else empty)
