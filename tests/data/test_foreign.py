@@ -16,7 +16,7 @@ from teleguide.data.transitions import build_transitions
 from teleguide.errors import DatasetError
 
 
-def _lerobot_style(root, lengths):
+def _lerobot_style(root, lengths, state_key="observation.state", action_key="action"):
     (root / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
     (root / "data" / "chunk-000").mkdir(parents=True)
     rng = np.random.default_rng(0)
@@ -27,8 +27,8 @@ def _lerobot_style(root, lengths):
     action = rng.normal(size=(n, 2)).astype(np.float32)
     table = pa.table(
         {
-            "observation.state": pa.array(list(state), pa.list_(pa.float32())),
-            "action": pa.array(list(action), pa.list_(pa.float32())),
+            state_key: pa.array(list(state), pa.list_(pa.float32())),
+            action_key: pa.array(list(action), pa.list_(pa.float32())),
             "timestamp": pa.array(frame / 10.0, pa.float32()),
             "frame_index": pa.array(frame, pa.int64()),
             "episode_index": pa.array(episode, pa.int64()),
@@ -64,8 +64,8 @@ def _lerobot_style(root, lengths):
         "total_frames": n,
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
         "features": {
-            "observation.state": {"dtype": "float32", "shape": [4], "names": None},
-            "action": {"dtype": "float32", "shape": [2], "names": None},
+            state_key: {"dtype": "float32", "shape": [4], "names": None},
+            action_key: {"dtype": "float32", "shape": [2], "names": None},
             "timestamp": {"dtype": "float32", **scalar},
             **{
                 k: {"dtype": "int64", **scalar}
@@ -156,17 +156,24 @@ def test_verify_reads_a_file_of_several_episodes(tmp_path, change, message):
 
 
 def test_training_runs_on_a_dataset_recorded_elsewhere(tmp_path, tiny_learn):
-    """No environment state, other feature names, several episodes per file, outcomes
-    from a labels JSON: ``teleguide train --observation-keys observation.state``."""
+    """Other feature names, no environment state, several episodes per file, outcomes
+    from a labels JSON: trained and scored end to end with every warning metric."""
     from teleguide.learn.train import train
 
     root = tmp_path / "towel"
-    _lerobot_style(root, [12, 9, 10, 11, 8, 10, 9, 12, 10, 11])
+    lengths = [40, 36, 30, 44, 32, 40, 36, 48, 40, 44]
+    _lerobot_style(root, lengths, state_key="observation.qpos", action_key="action.joints")
     labels = tmp_path / "labels.json"
     entries = {str(i): {"success": i % 3 != 0, "failure_frame": None} for i in range(10)}
     labels.write_text(json.dumps({"episodes": entries}))
-    config = tiny_learn(steps=4, save_every=4, observation_keys=("observation.state",))
+    config = tiny_learn(
+        steps=4, save_every=4, observation_keys=("observation.qpos",), action_key="action.joints"
+    )
     metrics = train(root, tmp_path / "model", config, labels=labels, progress=False)
-    assert metrics["heldout_episodes"] >= 2
+    assert metrics["heldout_episodes"] >= 2 and metrics["heldout_failures"] >= 1
+    for key in ("time_matched_auroc", "early_auroc_0_5s", "lead_time_median_s"):
+        assert key in metrics and key in metrics["references"]["logistic"]
+    assert 0.0 <= metrics["time_matched_auroc"] <= 1.0
     saved = json.loads((tmp_path / "model" / "config.json").read_text())
-    assert saved["dataset"]["observation_keys"] == ["observation.state"]
+    assert saved["dataset"]["observation_keys"] == ["observation.qpos"]
+    assert saved["dataset"]["action_key"] == "action.joints"

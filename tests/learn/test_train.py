@@ -11,7 +11,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from teleguide.errors import CheckpointError
+from teleguide.errors import CheckpointError, ConfigError
 from teleguide.learn.cql import CQL
 from teleguide.learn.risk import Risk
 from teleguide.learn.train import train
@@ -52,7 +52,9 @@ def test_outputs_and_determinism(collected, tmp_path, tiny):
     ):
         assert key in on_disk
     assert on_disk["risk"] == "combined"
-    assert set(on_disk["risks"]) == {"q", "aux", "combined", "combined_uncertain"}
+    assert set(on_disk["risks"]) == {
+        f"{r}{u}" for r in ("q", "aux", "combined") for u in ("", "_uncertain")
+    }
     for entry in (*on_disk["risks"].values(), *on_disk["references"].values()):
         assert {*scored, "lead_time_median_s", "false_alarm_rate", "threshold"} <= set(entry)
     assert Risk.from_dict(json.loads((out / "risk.json").read_text())).name == "combined"
@@ -155,3 +157,16 @@ def test_losses_go_to_tensorboard_when_installed(collected, tmp_path, tiny):
     pytest.importorskip("tensorboard")
     train(collected, tmp_path / "tb", tiny, progress=False)
     assert list((tmp_path / "tb" / "tensorboard").glob("events.out.tfevents.*"))
+
+
+def test_a_skill_can_be_held_out_and_an_absent_one_is_refused(collected, tmp_path, tiny_learn):
+    from types import SimpleNamespace
+
+    from teleguide.learn.train import split_by_skill
+
+    skills = ["expert", "novice", "intermediate", "novice", "expert", "novice"]
+    episodes = [{"episode_index": i, "skill": k} for i, k in enumerate(skills)]
+    dataset = SimpleNamespace(root=tmp_path, episodes=episodes)
+    assert split_by_skill(dataset, "novice") == ([0, 2, 4], [1, 3, 5])
+    with pytest.raises(ConfigError, match=r"heldout_skill 'wizard' leaves no .* \(its skills: "):
+        train(collected, tmp_path / "m", tiny_learn(heldout_skill="wizard"), progress=False)

@@ -95,14 +95,13 @@ def fit_risks(
     reference = float(np.quantile(train_scores["spread"] / span, UNCERTAINTY_QUANTILE))
     weights = fit_combination(q_norm, train_scores["p"], train.failure_soon)
     base = Risk(name="q", smoothing_s=config.risk_smoothing_s)
-    return {
+    risks = {
         "q": base,
         "aux": replace(base, name="aux"),
         "combined": replace(base, name="combined", weights=weights),
-        "combined_uncertain": replace(
-            base, name="combined", weights=weights, uncertainty_ref=reference
-        ),
     }
+    uncertain = {f"{k}_uncertain": replace(r, uncertainty_ref=reference) for k, r in risks.items()}
+    return {**risks, **uncertain}
 
 
 def evaluate(

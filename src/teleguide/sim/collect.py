@@ -40,12 +40,12 @@ class CollectConfig:
     """What to collect and where."""
 
     task: str  # a task of the registry (``teleguide tasks``)
-    method: str = "factr"  # a method of the registry; assisted ones need ``model``
+    method: str = "factr"  # a method (``teleguide methods``); assisted ones need ``model``
     episodes: int = 10
     operators: str = "mixed"  # a skill (expert, intermediate, novice) or "mixed"
-    seed: int = 0
-    out: Path = Path("runs/collect")
-    workers: int = 1
+    seed: int = 0  # episode i uses seed + i, whatever the number of workers
+    out: Path = Path("runs/collect")  # the dataset folder; an existing one is resumed
+    workers: int = 1  # processes
     model: Path | None = None  # checkpoint for the assisted methods (ours, ablations)
     # Nm, exploration torque on the leaders (ExplorationConfig); 0 collects without.
     explore_std: float = 0.0
