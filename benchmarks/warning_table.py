@@ -3,6 +3,9 @@ every risk choice and both references (time alone, logistic) with every metric, 
 Markdown table.
 
     python benchmarks/warning_table.py runs/models/peg_insert runs/models/cup_handover
+    python benchmarks/warning_table.py runs/models/* --scores combined combined_uncertain
+
+References are named ``ref:time_alone`` and ``ref:logistic``.
 """
 
 from __future__ import annotations
@@ -26,8 +29,9 @@ def _cell(value: float | None, digits: int) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
-def table(models: list[Path]) -> str:
-    """One row per model and score; the configured risk is marked with a star."""
+def table(models: list[Path], only: list[str] | None = None) -> str:
+    """One row per model and score (all, or those named in ``only``, in that order); the
+    configured risk is marked with a star."""
     head = "| model | held-out / failed | score | " + " | ".join(m[1] for m in METRICS) + " |"
     lines = [head, "|---|---|---|" + "---|" * len(METRICS)]
     for model in models:
@@ -35,8 +39,11 @@ def table(models: list[Path]) -> str:
         if not path.is_file():
             raise SystemExit(f"error: {path}: file is missing")
         m = json.loads(path.read_text())
-        scores = {**m["risks"], **{f"ref: {k}": v for k, v in m["references"].items()}}
-        for name, entry in scores.items():
+        scores = {**m["risks"], **{f"ref:{k}": v for k, v in m["references"].items()}}
+        for name in only or list(scores):
+            if name not in scores:
+                raise SystemExit(f"error: {path} has no score {name!r}; it has {sorted(scores)}")
+            entry = scores[name]
             star = " *" if name == m["risk"] else ""
             cells = " | ".join(_cell(entry.get(key), digits) for key, _, digits in METRICS)
             lines.append(
@@ -49,8 +56,9 @@ def table(models: list[Path]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("models", nargs="+", type=Path, help="checkpoint folders")
+    parser.add_argument("--scores", nargs="+", help="only these rows, in this order")
     args = parser.parse_args()
-    print(table(args.models))
+    print(table(args.models, args.scores))
     sys.stdout.flush()
 
 
