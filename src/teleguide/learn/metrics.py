@@ -53,6 +53,20 @@ def longest_warning(risk: np.ndarray, threshold: float) -> int:
     return best
 
 
+def _by_outcome(
+    risks: list[np.ndarray], failure_frames: list[int | None]
+) -> tuple[list[tuple[np.ndarray, int]], list[np.ndarray]]:
+    """Failed episodes as (risk, failure frame within it) and successful ones' risks."""
+    failed, successes = [], []
+    for risk, f in zip(risks, failure_frames, strict=True):
+        risk = np.asarray(risk, float)
+        if f is None:
+            successes.append(risk)
+        else:
+            failed.append((risk, min(int(f), len(risk) - 1)))
+    return failed, successes
+
+
 def _rank_counts(value: float, others: np.ndarray) -> tuple[float, float]:
     """Pairs won and tied by ``value`` against ``others``."""
     return float(np.count_nonzero(others < value)), float(np.count_nonzero(others == value))
@@ -69,15 +83,9 @@ def time_matched_auroc(
     start, ``+-window_s`` around it (clipped at the start, symmetric, and only from
     successful episodes that last past it), so that time alone gives exactly 0.5."""
     w = max(round(window_s * fps), 0)
-    successes = [
-        np.asarray(r, float) for r, f in zip(risks, failure_frames, strict=True) if f is None
-    ]
+    failed, successes = _by_outcome(risks, failure_frames)
     won = tied = pairs = 0.0
-    for risk, f in zip(risks, failure_frames, strict=True):
-        if f is None:
-            continue
-        risk = np.asarray(risk, float)
-        f = min(int(f), len(risk) - 1)
+    for risk, f in failed:
         for j in range(max(f - horizon, 0), f + 1):
             d = min(w, j)
             matched = [s[j - d : j + d + 1] for s in successes if len(s) > j + d]
@@ -96,18 +104,14 @@ def early_auroc(
     every successful episode's risk at the same frame (failures earlier than the lead,
     and successes shorter than that frame, take no part)."""
     lead = round(lead_s * fps)
-    successes = [
-        np.asarray(r, float) for r, f in zip(risks, failure_frames, strict=True) if f is None
-    ]
+    failed, successes = _by_outcome(risks, failure_frames)
     won = tied = pairs = 0.0
-    for risk, f in zip(risks, failure_frames, strict=True):
-        if f is None:
-            continue
-        k = min(int(f), len(risk) - 1) - lead
+    for risk, f in failed:
+        k = f - lead
         others = np.array([s[k] for s in successes if len(s) > k]) if k >= 0 else np.zeros(0)
         if not others.size:
             continue
-        wins, ties = _rank_counts(float(np.asarray(risk, float)[k]), others)
+        wins, ties = _rank_counts(float(risk[k]), others)
         won, tied, pairs = won + wins, tied + ties, pairs + others.size
     return (won + 0.5 * tied) / pairs if pairs else float("nan")
 
