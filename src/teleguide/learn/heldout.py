@@ -20,7 +20,7 @@ from teleguide.data.transitions import Transitions
 from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.metrics import (
-    auroc,
+    frame_auroc,
     plot_scores,
     threshold_for_false_alarms,
     warning_quality,
@@ -87,7 +87,10 @@ def failure_frames(dataset: Dataset, t: Transitions) -> list[int | None]:
 
 
 def fit_risks(
-    calibration: Calibration, train_scores: dict[str, np.ndarray], train: Transitions, config
+    calibration: Calibration,
+    train_scores: dict[str, np.ndarray],
+    train: Transitions,
+    config: LearnConfig,
 ) -> dict[str, Risk]:
     """Every risk choice, fitted on the training transitions (without thresholds yet)."""
     q_norm = calibration.normalise(train_scores["q"])
@@ -135,10 +138,9 @@ def evaluate(
 
     risks = fit_risks(calibration, train_scores, train, config)
     qualities, fitted = {}, {}
+    train_inputs, held_inputs = inputs(train_scores), inputs(held_scores)
     for name, risk in risks.items():
-        q, threshold = quality(
-            risk.raw(*inputs(train_scores)), risk.raw(*inputs(held_scores)), risk
-        )
+        q, threshold = quality(risk.raw(*train_inputs), risk.raw(*held_inputs), risk)
         qualities[name], fitted[name] = q, replace(risk, threshold=threshold)
     smoothing = risks["q"]
     references = {
@@ -147,10 +149,10 @@ def evaluate(
     }
     chosen_name = config.risk + ("_uncertain" if config.risk_uncertainty else "")
     chosen = qualities[chosen_name]
-    held_q = calibration.normalise(held_scores["q"])
+    held_q = held_inputs[0]
     metrics = {
-        "auroc_q": auroc(*_split(1.0 - held_q, held, frames, horizon)),
-        "auroc_aux": auroc(*_split(held_scores["p"], held, frames, horizon)),
+        "auroc_q": frame_auroc(per_episode(held, 1.0 - held_q), frames, horizon),
+        "auroc_aux": frame_auroc(per_episode(held, held_scores["p"]), frames, horizon),
         "risk": chosen_name,
         "time_matched_auroc": chosen.time_matched_auroc,
         "early_auroc_0_5s": chosen.early_auroc_0_5s,
@@ -169,19 +171,3 @@ def evaluate(
         q_norm = per_episode(held, held_q)
         plot_scores(q_norm, frames, calibration.tau, fps, out / "scores.png")
     return metrics, fitted[chosen_name]
-
-
-def _split(
-    risk: np.ndarray, held: Transitions, frames: list[int | None], horizon: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Frame-level positives (the ``H`` frames up to a failure) and negatives (every frame
-    of a successful episode)."""
-    pos, neg = [], []
-    for r, f in zip(per_episode(held, risk), frames, strict=True):
-        if f is None:
-            neg.append(r)
-        else:
-            f = min(f, len(r) - 1)
-            pos.append(r[max(f - horizon, 0) : f + 1])
-    empty = np.zeros(0)
-    return (np.concatenate(pos) if pos else empty), (np.concatenate(neg) if neg else empty)

@@ -67,6 +67,17 @@ def _by_outcome(
     return failed, successes
 
 
+def frame_auroc(risks: list[np.ndarray], failure_frames: list[int | None], horizon: int) -> float:
+    """Frame-level AUROC: the ``H`` frames up to each failure against every frame of the
+    successful episodes."""
+    failed, successes = _by_outcome(risks, failure_frames)
+    pos = [r[max(f - horizon, 0) : f + 1] for r, f in failed]
+    empty = np.zeros(0)
+    return auroc(
+        np.concatenate(pos) if pos else empty, np.concatenate(successes) if successes else empty
+    )
+
+
 def _rank_counts(value: float, others: np.ndarray) -> tuple[float, float]:
     """Pairs won and tied by ``value`` against ``others``."""
     return float(np.count_nonzero(others < value)), float(np.count_nonzero(others == value))
@@ -168,18 +179,11 @@ def warning_quality(
     """Every figure of one risk: frame-level, time-matched and early-warning AUROC, the
     median lead time over failed episodes, and the share of successful episodes warned
     for longer than ``false_alarm_s``."""
-    pos, neg, leads, alarms = [], [], [], []
-    for risk, f in zip(risks, failure_frames, strict=True):
-        risk = np.asarray(risk, float)
-        if f is None:
-            neg.append(risk)
-            alarms.append(longest_warning(risk, threshold) > false_alarm_s * fps)
-        else:
-            f = min(f, len(risk) - 1)
-            pos.append(risk[max(f - horizon, 0) : f + 1])
-            leads.append(lead_time(risk, f, threshold, fps))
+    failed, successes = _by_outcome(risks, failure_frames)
+    alarms = [longest_warning(r, threshold) > false_alarm_s * fps for r in successes]
+    leads = [lead_time(r, f, threshold, fps) for r, f in failed]
     return WarningQuality(
-        auroc=auroc(np.concatenate(pos) if pos else [], np.concatenate(neg) if neg else []),
+        auroc=frame_auroc(risks, failure_frames, horizon),
         time_matched_auroc=time_matched_auroc(risks, failure_frames, horizon, fps),
         early_auroc_0_5s=early_auroc(risks, failure_frames, 0.5, fps),
         early_auroc_1s=early_auroc(risks, failure_frames, 1.0, fps),
