@@ -6,7 +6,8 @@ import pytest
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import make_sim_session
-from teleguide.sim.operator import SKILLS, ArmOperator, Hands, Waypoint, sample_operator
+from teleguide.sim.hand import HandImpedance, Hands
+from teleguide.sim.operator import SKILLS, ArmOperator, Waypoint, sample_operator
 
 BASE = np.array([0.0, 0.35, 0.75])  # the left arm's mount in the world
 OBJECT = BASE + np.array([0.45, 0.05, 0.05])  # a point in the world, not a body
@@ -24,7 +25,7 @@ def _run(params, seed, seconds=9.0):
     _, rot = kin.fk(XARM7_HOME)
     rng = np.random.default_rng(seed)
     op = ArmOperator(params, _script(), platform.couplings["left"], kin, BASE, rot, rng)
-    hand = Hands([op])
+    hand = Hands([op], HandImpedance.on_leaders(platform, [params], ["left"]))
     teleop = session.teleop
     log = []
 
@@ -81,14 +82,20 @@ def test_both_hands_together_act_as_each_hand_alone():
     """Stacking the hands' servo-rate part changes nothing about either hand."""
     kin = ArmKinematics()
     _, rot = kin.fk(XARM7_HOME)
-    coupling = make_sim_session("gello")[0].couplings["left"]
+    platform = make_sim_session("gello")[0]
+    coupling = platform.couplings["left"]
     params = [sample_operator("novice", 1), sample_operator("expert", 2)]
 
     def arm(i):
         rng = np.random.default_rng(10 + i)
         return ArmOperator(params[i], _script(), coupling, kin, BASE, rot, rng, {}, f"arm{i}")
 
-    pair, alone = Hands([arm(0), arm(1)]), [Hands([arm(0)]), Hands([arm(1)])]
+    def on(i: list[int]) -> HandImpedance:
+        sides = [("left", "right")[k] for k in i]
+        return HandImpedance.on_leaders(platform, [params[k] for k in i], sides)
+
+    pair = Hands([arm(0), arm(1)], on([0, 1]))
+    alone = [Hands([arm(0)], on([0])), Hands([arm(1)], on([1]))]
     q0 = coupling.to_leader(XARM7_HOME)
     rng = np.random.default_rng(0)
     for tick in range(300):
@@ -116,40 +123,47 @@ def _bias(skill, seed):
     return op.bias
 
 
-def _progress_under(offset, seconds=0.8):
-    """Segment progress of an expert hand whose leader is held at the intention plus
-    ``offset(travel)`` (rad), as by something pushing on it."""
+def _progress_under(push, seconds=0.8):
+    """Segment progress of an expert hand whose leader is held where the hand's spring
+    pushes on it with ``push(travel)`` (Nm), as something in its way would."""
     kin = ArmKinematics()
     _, rot = kin.fk(XARM7_HOME)
-    coupling = make_sim_session("gello")[0].couplings["left"]
+    platform = make_sim_session("gello")[0]
+    coupling = platform.couplings["left"]
     op = ArmOperator(
         SKILLS["expert"], _script(), coupling, kin, BASE, rot, np.random.default_rng(0)
     )
-    hand = Hands([op])
+    hand = Hands([op], HandImpedance.on_leaders(platform, [SKILLS["expert"]], ["left"]))
     q = coupling.to_leader(XARM7_HOME)[None].copy()
     for tick in range(int(seconds / 0.002)):
         t = 0.002 * tick
         op.observe(t, {"thing": OBJECT})
-        intended = q + hand.torque(t, q, np.zeros((1, 7))) / op.p.stiffness
+        torque = hand.torque(t, q, np.zeros((1, 7)))[0]  # c K_q (q_int - q) at rest
+        stiffness = hand.gain[0] * hand.impedance.K[0]
+        intended = q[0] + np.linalg.solve(stiffness, torque)
         if op.index >= 0:
-            q = intended + offset(op.travel)
+            q = (intended - np.linalg.solve(stiffness, push(op.travel)))[None]
     assert op.index == 0  # still on the first segment: the progress below compares
     return op._tau
 
 
-@pytest.mark.parametrize("push", ["along", "across"])
-def test_only_a_push_against_the_hands_travel_holds_it_back(push):
+@pytest.mark.parametrize("direction", ["along", "across"])
+def test_only_a_push_against_the_hands_travel_holds_it_back(direction):
     """Resistance is what blocks the hand: a leader held back along the hand's path stops
     it pressing on; one pulled along or pushed across the path does not."""
-    stretch = 0.6 / SKILLS["expert"].stiffness  # rad: a 0.6 Nm push on the hand's spring
-    free = _progress_under(lambda travel: 0.0)
-    blocked = _progress_under(lambda travel: -stretch * travel / np.abs(travel).max())
+    force = 0.6  # Nm on the joint that travels most
+
+    def ahead(travel):
+        return force * travel / np.abs(travel).max()
+
+    free = _progress_under(lambda travel: np.zeros(7))
+    blocked = _progress_under(ahead)  # the hand pushes ahead: its leader is held back
 
     def moved(travel):
-        if push == "along":
-            return stretch * travel / np.abs(travel).max()
+        if direction == "along":
+            return -ahead(travel)  # the leader is pulled ahead of the hand
         side = np.roll(travel, 1) - travel * (np.roll(travel, 1) @ travel)
-        return stretch * side / np.abs(side).max()
+        return force * side / np.abs(side).max()
 
     assert blocked < 0.5 * free
     assert _progress_under(moved) == pytest.approx(free, rel=0.05)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import multiprocessing as mp
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -47,6 +48,9 @@ class EvalConfig:
     out: Path = Path("runs/evaluate")
     workers: int = 2  # processes
     guidance: GuidanceConfig = GuidanceConfig()  # Algorithm 2's gains for assisted methods
+    # 1/s, every operator's yield to a felt cue (OperatorParams.cue_yield): a population
+    # for sensitivity studies; 0, the presets' value, leaves the operators as drawn.
+    cue_yield: float = 0.0
 
     def __post_init__(self) -> None:
         for task in self.tasks:
@@ -57,6 +61,8 @@ class EvalConfig:
             check_name("skill", skill, SKILLS)
         if not (self.tasks and self.methods and self.skills):
             raise ConfigError("EvalConfig needs at least one task, method and skill")
+        if not (math.isfinite(self.cue_yield) and self.cue_yield >= 0):
+            raise ConfigError(f"cue_yield must be finite and >= 0 (1/s); got {self.cue_yield}")
         if self.trials < 1 or self.workers < 1 or self.seed < 0:
             raise ConfigError(
                 f"EvalConfig needs trials and workers >= 1 and seed >= 0; got {self.trials}, "
@@ -106,6 +112,7 @@ class TrialRecord:
     model: str = ""  # fingerprint of the checkpoint ("" for none)
     code: str = ""  # fingerprint of the simulation code that ran it
     guidance: str = ""  # fingerprint of the guidance setting ("" without assistance)
+    cue_yield: float = 0.0  # 1/s, the operators' yield to a felt cue
 
     @property
     def key(self) -> str:
@@ -119,6 +126,7 @@ class TrialRecord:
             self.model,
             self.guidance,
             self.code,
+            self.cue_yield,
         )
 
 
@@ -137,12 +145,19 @@ class TrialJob:
     seed: int
     model: str | None
     guidance: GuidanceConfig
+    cue_yield: float = 0.0
 
 
 def run_trial(job: TrialJob) -> TrialRecord:
     """Run one trial (in a worker process)."""
     episode = run_episode(
-        job.task, job.method, job.skill, job.seed, model=job.model, guidance=job.guidance
+        job.task,
+        job.method,
+        job.skill,
+        job.seed,
+        model=job.model,
+        guidance=job.guidance,
+        cue_yield=job.cue_yield,
     )
     f = episode.frames
     if "assist.g" in f:
@@ -168,6 +183,7 @@ def run_trial(job: TrialJob) -> TrialRecord:
         frac_g_above_0_5=above,
         mean_abs_a_minus_a_tele=departure,
         operator_effort=episode.operator_effort,
+        cue_yield=job.cue_yield,
     )
 
 
@@ -209,7 +225,9 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
         made_by[task, method] = (model_fingerprint(model), config.guidance_id(method))
         for i in range(config.trials):
             skill, seed = config.skills[i % len(config.skills)], config.seed + i
-            key = _job_key(task, method, i, skill, seed, *made_by[task, method], code)
+            key = _job_key(
+                task, method, i, skill, seed, *made_by[task, method], code, config.cue_yield
+            )
             wanted.append(key)
             if key not in done:
                 job = TrialJob(
@@ -220,6 +238,7 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
                     seed=seed,
                     model=None if model is None else str(model),
                     guidance=config.guidance,
+                    cue_yield=config.cue_yield,
                 )
                 jobs.append(job)
     total = len(config.tasks) * len(config.methods) * config.trials

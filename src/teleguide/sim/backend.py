@@ -8,6 +8,7 @@ through :meth:`SimLeaderPair.set_hand_torque`, never through the servos.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -25,6 +26,7 @@ from teleguide.sim.scene import (
     SceneConfig,
     build_follower_scene,
     build_leader_scene,
+    hand_inertia,
 )
 from teleguide.teleop.gravity import GravityCompensation
 from teleguide.teleop.interfaces import Robot, Teleoperator, check_keys
@@ -119,11 +121,25 @@ class SimPlatform:
         upper = m.jnt_range[self.arm_joints["left"], 1]
         couplings = config.couplings or {s: JointCoupling.matched(lower, upper) for s in SIDES}
         self.couplings: dict[str, JointCoupling] = {s: couplings[s] for s in SIDES}
+        self.hand_bodies = np.array(
+            [mujoco.mj_name2id(lm, mujoco.mjtObj.mjOBJ_BODY, f"{s}_hand") for s in SIDES]
+        )
+        # The leaders' gravity compensation knows the leaders, not the hands on them (a
+        # real one computes it from the arm's URDF); the hands hold their own weight.
+        self.gravity_model = copy.copy(lm)
+        self.gravity_model.body_mass[self.hand_bodies] = 0.0
         self.contact = ContactTorque(m)
         self.finger_stroke = {s: float(m.jnt_range[self.fingers[s][0], 1]) for s in SIDES}
         self.trigger_travel = {s: float(lm.jnt_range[self.trigger[s], 1]) for s in SIDES}
         self.time = 0.0
         self.reset()
+
+    def set_hand_mass(self, mass: float) -> None:
+        """The mass (kg) of the operator's hands on the leaders, from the next step on."""
+        if not math.isfinite(mass) or mass < 0:
+            raise ValueError(f"hand mass must be finite and >= 0 kg; got {mass}")
+        self.leader_model.body_mass[self.hand_bodies] = mass
+        self.leader_model.body_inertia[self.hand_bodies] = hand_inertia(mass)
 
     def qadr(self, model: mujoco.MjModel, joints: np.ndarray) -> np.ndarray:
         """qpos addresses of joints."""
@@ -398,7 +414,7 @@ def make_sim_session(
         raise ValueError(f"servo_dt {config.servo_dt} differs from the physics step {platform.dt}")
     lm = platform.leader_model
     dofs = {s: platform.dadr(lm, platform.leader_joints[s]) for s in SIDES}
-    gravity = GravityCompensation(lm, dofs, gravity_gain)
+    gravity = GravityCompensation(platform.gravity_model, dofs, gravity_gain)
     session = Session(
         robot=platform.robot(),
         teleop=platform.teleoperator(),

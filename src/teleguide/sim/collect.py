@@ -10,6 +10,7 @@ made it, and a folder whose episodes came from other ones is refused rather than
 
 from __future__ import annotations
 
+import math
 import multiprocessing as mp
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -50,6 +51,9 @@ class CollectConfig:
     # Nm, exploration torque on the leaders (ExplorationConfig); 0 collects without.
     explore_std: float = 0.0
     explore_hz: float = 1.0  # its low-pass cut-off
+    # 1/s, every operator's yield to a felt cue (OperatorParams.cue_yield): a population
+    # for sensitivity studies; 0, the presets' value, collects the operators as drawn.
+    cue_yield: float = 0.0
 
     @property
     def exploration(self) -> ExplorationConfig:
@@ -71,14 +75,16 @@ class CollectConfig:
         if self.explore_std > 0 and not spec.has_leader:
             raise ConfigError(f"method {self.method} has no leader arm to add exploration to")
         _ = self.exploration  # building it checks its values
+        if not (math.isfinite(self.cue_yield) and self.cue_yield >= 0):
+            raise ConfigError(f"cue_yield must be finite and >= 0 (1/s); got {self.cue_yield}")
 
 
 def _run(
-    args: tuple[str, str, str, int, Path | None, ExplorationConfig],
+    args: tuple[str, str, str, int, Path | None, ExplorationConfig, float],
 ) -> tuple[dict[str, np.ndarray], dict]:
-    task, method, operators, seed, model, exploration = args
+    task, method, operators, seed, model, exploration, cue_yield = args
     episode: Episode = run_episode(
-        task, method, operators, seed, model=model, exploration=exploration
+        task, method, operators, seed, model=model, exploration=exploration, cue_yield=cue_yield
     )
     return episode_frames(episode), episode_record(episode, operators)
 
@@ -119,10 +125,11 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     made_by = {"code": code_fingerprint(), "model": model_fingerprint(config.model)}
     writer = DatasetWriter(out, fps, features(task.feature_names(), assisted=assisted))
     # Episodes record their exploration themselves; a folder keeps one setting.
+    made_by["cue_yield"] = config.cue_yield
     _check_made_by(out, writer.episodes, {**made_by, **config.exploration.record()})
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
     jobs = [
-        (*key, config.model, config.exploration)
+        (*key, config.model, config.exploration, config.cue_yield)
         for i in range(config.episodes)
         if (key := (config.task, config.method, config.operators, config.seed + i)) not in done
     ]

@@ -1,13 +1,14 @@
 """Simulated human operators: imperfect, but never a coin flip on the outcome.
 
-An operator holds a leader through a finite stiffness,
-``tau_h = K_h (q_int - q_l) - D_h dq_l``, so torques rendered on the leader really move
-the hand. The intended angles ``q_int`` follow a script of tool waypoints relative to
-*perceived* object positions (per-episode bias, per-step noise, reaction delay), timed
-by minimum jerk at the operator's speed, solved by damped-least-squares IK on the
-follower and mapped through ``S^-1``. A tremor in the 8-12 Hz band rides on top. The
-operator sees only what a person would: leader state and delayed, noisy object poses;
-nothing here knows which teleoperation method runs.
+An operator holds a leader through the impedance of a human hand at its handle
+(:mod:`teleguide.sim.hand`): stiff along the shoulder-hand line, soft at the wrist,
+nearly free in the leader's self-motion, so torques rendered on the leader really move
+the hand, and move it where a person's would give. The intended angles ``q_int`` follow
+a script of tool waypoints relative to *perceived* object positions (per-episode bias,
+per-step noise, reaction delay), timed by minimum jerk at the operator's speed, solved
+by damped-least-squares IK on the follower and mapped through ``S^-1``. A tremor in the
+8-12 Hz band rides on top. The operator sees only what a person would: leader state and
+delayed, noisy object poses; nothing here knows which teleoperation method runs.
 """
 
 from __future__ import annotations
@@ -29,11 +30,43 @@ from teleguide.robot.kinematics import ArmKinematics
 
 @dataclass(frozen=True)
 class OperatorParams:
-    """One operator. Units: Nm/rad, Nm s/rad, m/s, s, m, rad."""
+    """One operator. Units: N/m, N s/m, Nm/rad, Nm s/rad, kg, m/s, s, m, rad.
+
+    The hand's impedance at the handle (fields ``hand_*``, ``wrist_*``, ``posture_*``):
+
+    - ``hand_stiffness``: endpoint stiffness along the shoulder-hand line, the stiff axis;
+      ``hand_anisotropy`` is its ratio to the stiffness across it. A relaxed arm is
+      70-250 N/m and 2-4x anisotropic with that orientation (Mussa-Ivaldi, Hogan & Bizzi
+      1985; the joint stiffness of Shadmehr & Mussa-Ivaldi 1994 maps to about 70 and
+      250 N/m); a stylus grip averages 170 N/m, 63-533 (Fu & Cavusoglu 2012). Novices
+      co-contract more, so their presets are stiffer.
+    - ``hand_damping``: endpoint damping, 11 N s/m on average, 3.7-27.6 (Fu & Cavusoglu
+      2012).
+    - ``hand_mass``: the hand's mass carried at the handle, about 0.21 kg (Fu & Cavusoglu
+      2012); its weight is the person's to hold, never the leader's.
+    - ``wrist_stiffness``: passive wrist stiffness, about 1.3-1.7 Nm/rad (Formica et al.
+      2012), raised by co-contraction (a grip at 10% of maximum raises it about 36%:
+      Holmes et al. 2015). ``wrist_damping``: about 0.03-0.04 Nm s/rad (Charles & Hogan
+      2011; Falzarano et al. 2021 measure the same order).
+    - ``posture_stiffness`` and ``posture_damping``: a soft preference for the intended
+      elbow in the leader's self-motion, which a grasp does not constrain (why FACTR
+      resolves that redundancy in software); an order of magnitude below the tens of
+      Nm/rad the hand presents at the shoulder joints.
+    - ``stiffening_max`` and ``stiffening_time``: co-contraction under a disturbance that
+      persistently opposes the intent, up to about 2x with a time constant of 0.2-0.5 s
+      (Burdet et al. 2001; Franklin et al. 2007), relaxing after.
+    - ``cue_yield`` (1/s): the share per second of a felt displacement, not opposed to the
+      hand's own travel, that it adopts as its new intent instead of pulling back (people
+      read haptic force as a cue: Takagi et al. 2017). How much they do is unknown: it is a
+      knob for sensitivity studies, 0 in every preset.
+
+    ``sample_operator`` jitters the fields in the order they are declared: a new field
+    goes at the end, so that the draws of the others stay what they were.
+    """
 
     skill: str = "expert"
-    stiffness: float = 30.0  # K_h, hand-arm stiffness on the leader joints
-    damping: float = 0.3  # D_h
+    hand_stiffness: float = 300.0  # N/m along the shoulder-hand line (see above)
+    hand_damping: float = 8.0  # N s/m
     speed: float = 0.15  # tool speed used to time each segment
     reaction_delay: float = 0.15  # perception-to-action delay
     bias_std: float = 0.0015  # per-episode misjudgement of object position, per axis
@@ -48,13 +81,31 @@ class OperatorParams:
     yield_threshold: float = 0.2
     haptic_reaction: float = 0.10  # s, touch is felt faster than sight is acted on
     back_off: float = 0.5  # how fast (relative to its pace) it backs off under resistance
+    hand_anisotropy: float = 2.0  # along the shoulder-hand line / across it: 150-300 N/m
+    hand_mass: float = 0.21  # kg
+    wrist_stiffness: float = 2.5  # Nm/rad: passive 1.5, raised by the grip on the handle
+    wrist_damping: float = 0.03  # Nm s/rad
+    posture_stiffness: float = 1.0  # Nm/rad, in the leader's self-motion only
+    posture_damping: float = 0.1  # Nm s/rad
+    stiffening_max: float = 2.0  # x the impedance under a persistent disturbance
+    stiffening_time: float = 0.3  # s
+    cue_yield: float = 0.0  # 1/s
+
+    def impedance(self) -> tuple[tuple[float, float, float, float], tuple[float, float, float]]:
+        """The stiffness and damping terms of :func:`teleguide.sim.hand.hand_matrices`."""
+        across = self.hand_stiffness / max(self.hand_anisotropy, 1.0)
+        stiff = (self.hand_stiffness, across, self.wrist_stiffness, self.posture_stiffness)
+        return stiff, (self.hand_damping, self.wrist_damping, self.posture_damping)
 
 
 SKILLS: dict[str, OperatorParams] = {
     "expert": OperatorParams(),
     "intermediate": OperatorParams(
         skill="intermediate",
-        stiffness=30.0,
+        hand_stiffness=550.0,
+        hand_damping=10.0,
+        wrist_stiffness=3.2,
+        posture_stiffness=1.5,
         yield_threshold=0.3,
         haptic_reaction=0.12,
         speed=0.12,
@@ -68,8 +119,10 @@ SKILLS: dict[str, OperatorParams] = {
     ),
     "novice": OperatorParams(
         skill="novice",
-        stiffness=35.0,
-        damping=0.35,
+        hand_stiffness=900.0,
+        hand_damping=12.0,
+        wrist_stiffness=4.0,
+        posture_stiffness=2.0,
         yield_threshold=0.45,
         haptic_reaction=0.15,
         speed=0.10,
@@ -170,6 +223,7 @@ class ArmOperator:
         self._seg_goal_q: np.ndarray | None = None
         self._path = np.zeros((1, N_JOINTS))
         self._goal_shift = np.zeros(N_JOINTS)
+        self._adopted = np.zeros(N_JOINTS)  # felt displacement taken as intent (cue_yield)
         self._tau = self._seg_T = 0.0  # progress along the current segment, its duration
         # Unit direction (leader joints) the hand means to travel in now: what it pushes
         # along when something blocks it.
@@ -247,21 +301,27 @@ class ArmOperator:
             raise RuntimeError("ArmOperator.start must take hold of the leader before update")
         self._path, distance = self._plan(wp, seen, self.q_int.copy())
         self._goal_shift = np.zeros_like(self.q_int)
+        self._adopted = np.zeros_like(self.q_int)  # the new plan starts where it was
         self._seg_goal_q = self._path[-1]
         self._tau = 0.0
         self._seg_T = max(distance / (self.p.speed * wp.speed_scale), 0.3)
         self._next_look = t + self.p.look_period
 
-    def update(self, t: float, felt: float = 0.0) -> np.ndarray:
+    def update(self, t: float, felt: float = 0.0, held: np.ndarray | None = None) -> np.ndarray:
         """Advance the intention to time ``t`` given the resistance the hand feels (Nm
-        beyond moving the leader; 0 without a leader); returns the intended leader
+        beyond moving the leader; 0 without a leader) and where the leader holds the hand
+        (``held``, leader angles; None without a leader); returns the intended leader
         angles, tremor included.
 
         Under resistance above ``yield_threshold`` the hand stops pressing on along its
         path, and above twice that it backs off along it, as people do when they feel
-        something block them. Resistance is what pushes back along ``travel``.
+        something block them. Resistance is what pushes back along ``travel``. With
+        ``cue_yield`` > 0 the hand also adopts, at that share per second, the part of
+        its displacement that does not oppose its travel.
         """
         dt = t - self._t_last
+        if self.p.cue_yield > 0 and held is not None and self.q_int is not None:
+            self._adopt(held, dt)
         self._t_last = t
         seen = self._perceived(t)
         if seen is not None and not self.done:
@@ -291,7 +351,7 @@ class ArmOperator:
             k = min(int(u), len(self._path) - 2)  # a plan has a start and at least one knot
             step = self._path[k + 1] - self._path[k]
             knot = self._path[k] + (u - k) * step
-            self.q_int = knot + s * self._goal_shift
+            self.q_int = knot + s * self._goal_shift + self._adopted
             tangent = step * (len(self._path) - 1) + self._goal_shift
             norm = float(np.linalg.norm(tangent))
             if norm > 1e-9:
@@ -304,85 +364,19 @@ class ArmOperator:
         tremor *= self._tremor_gain
         return self.q_int + tremor
 
+    def _adopt(self, held: np.ndarray, dt: float) -> None:
+        """Take ``cue_yield * dt`` of the felt displacement as intent, less any part of it
+        that pushes back against the hand's travel (that one is resisted, not read)."""
+        assert self.q_int is not None
+        displaced = held - self.q_int
+        along = float(displaced @ self.travel)
+        if along < 0:
+            displaced -= along * self.travel
+        displaced *= min(self.p.cue_yield * dt, 1.0)
+        self._adopted += displaced
+        if self._seg_goal_q is None:  # no plan yet to add it to: it holds where it is
+            self.q_int = self.q_int + displaced
+
     def start(self, q_l: np.ndarray) -> None:
         """Take hold of the leader (or controller) where it is."""
         self.q_int = np.array(q_l, dtype=float)
-
-
-class Hands:
-    """Both hands of one operator: each :class:`ArmOperator` plans its intention at
-    ``intent_period`` (100 Hz); the servo-rate part, the intention interpolated in
-    between and the hand's spring on the leader, runs on all arms as rows of one array.
-    """
-
-    def __init__(self, arms: list[ArmOperator]) -> None:
-        if not arms or len({a.intent_period for a in arms}) != 1:
-            raise ValueError("hands need at least one arm, all with one intent period")
-        self.arms = arms
-        self.period = arms[0].intent_period
-        n = len(arms)
-        self.stiffness = np.array([[a.p.stiffness] for a in arms])
-        self.damping = np.array([[a.p.damping] for a in arms])
-        self._reaction = np.array([max(a.p.haptic_reaction, 1e-3) for a in arms])
-        self._previous, self._target = np.zeros((n, N_JOINTS)), np.zeros((n, N_JOINTS))
-        self._torque, self._felt = np.zeros((n, N_JOINTS)), np.zeros(n)
-        self._push = np.zeros(n)
-        self._travel = np.zeros((n, N_JOINTS))  # each arm's direction of travel, unit rows
-        self._travel_peak = np.zeros(n)  # max |travel| per row
-        self._t_last = 0.0  # when the arms last planned (they plan together)
-        self._planned = False
-        self.started = False
-
-    def start(self, q_l: np.ndarray) -> None:
-        """Take hold of the leaders (or controllers) where they are, one row per arm."""
-        for arm, q in zip(self.arms, q_l, strict=True):
-            arm.start(q)
-        self._torque[:] = 0.0
-        self.started = True
-
-    def intention(self, t: float) -> np.ndarray:
-        """The intended leader angles at ``t``, one row per arm: each arm's plan at
-        ``intent_period``, interpolated linearly in between (the hand's stiffness acts
-        every servo tick on a continuous intention)."""
-        if not self.started:
-            raise RuntimeError("start() the hands on the leaders first")
-        if not self._planned or t - self._t_last >= self.period - 1e-9:
-            self._previous[:] = self._target
-            for i, arm in enumerate(self.arms):
-                self._target[i] = arm.update(t, float(self._felt[i]))
-                self._travel[i] = arm.travel
-            np.abs(self._travel).max(axis=1, out=self._travel_peak)
-            if not self._planned:
-                self._previous[:] = self._target
-                self._planned = True
-            self._t_last = t
-        s = min((t - self._t_last) / self.period, 1.0)
-        out = self._target - self._previous
-        out *= s
-        out += self._previous
-        return out
-
-    def torque(self, t: float, q_l: np.ndarray, dq_l: np.ndarray) -> np.ndarray:
-        """Joint torque of each hand on its leader, ``K_h (q_int - q_l) - D_h dq_l``, one
-        row per arm (the array is reused: copy it to keep it)."""
-        if not self.started:
-            self.start(q_l)
-        # What a hand feels as resistance: the part of the torque it last had to apply
-        # that pushes along its own direction of travel (moving a gravity-compensated
-        # leader freely takes little), in the same per-joint peak as the torque itself,
-        # smoothed over its reaction time. A push across its path or a pull along it
-        # displaces the hand against its stiffness but does not block it.
-        # (Without the plan's 1e-9 tolerance: a tick that rounds short skips this update,
-        # as the calibrated operators always have.)
-        if t - self._t_last >= self.period or not self._planned:
-            np.einsum("ij,ij->i", self._torque, self._travel, out=self._push)
-            np.maximum(self._push, 0.0, out=self._push)
-            self._push *= self._travel_peak
-            alpha = np.minimum(1.0, (t - self._t_last) / self._reaction)
-            self._felt += alpha * (self._push - self._felt)
-        torque = self.intention(t)
-        torque -= q_l
-        torque *= self.stiffness
-        torque -= self.damping * dq_l
-        self._torque[:] = torque
-        return self._torque

@@ -38,8 +38,9 @@ from teleguide.sim.backend import (
     make_sim_session,
 )
 from teleguide.sim.episode import Episode
+from teleguide.sim.hand import HandImpedance, Hands
 from teleguide.sim.monitor import Monitor, Outcome, SafetyLimits
-from teleguide.sim.operator import ArmOperator, Hands, sample_operator
+from teleguide.sim.operator import ArmOperator, sample_operator
 from teleguide.sim.scene import SceneConfig, build_follower_scene
 from teleguide.sim.tasks import get_task
 from teleguide.sim.tasks.base import DOWN_Y, Task
@@ -90,15 +91,19 @@ class EpisodeRun:
         model: AssistModel | None,
         guidance: GuidanceConfig,
         exploration: ExplorationConfig,
+        cue_yield: float = 0.0,
     ) -> None:
         self.task, self.spec, self.seed, self.exploration = task, spec, seed, exploration
         platform = self.platform = _platform(task, scene)
         rngs = episode_rngs(seed)
+        self.params = sample_operator(skill, int(rngs["operator"].integers(2**31)))
+        if cue_yield:
+            self.params = replace(self.params, cue_yield=cue_yield)
+        platform.set_hand_mass(self.params.hand_mass)  # before the reset computes with it
         platform.reset()
         task.randomize(platform.model, platform.data, rngs["init"])
         mujoco.mj_forward(platform.model, platform.data)
         platform.contact.update(platform.data)
-        self.params = sample_operator(skill, int(rngs["operator"].integers(2**31)))
         self.session = _session(platform, spec, vr, rngs["device"], model, guidance)
         self.guided = self.session.method if isinstance(self.session.method, Guided) else None
         if exploration.std > 0:
@@ -121,7 +126,12 @@ class EpisodeRun:
                     side=s,
                 )
                 for s in SIDES
-            ]
+            ],
+            impedance=(
+                HandImpedance.on_leaders(platform, [self.params] * len(SIDES))
+                if spec.has_leader
+                else None
+            ),
         )
         self.monitor = Monitor(task, platform.model, scene, limits)
         self.observe_every = max(1, round(OBSERVE_PERIOD / platform.dt))
@@ -223,11 +233,14 @@ def run_episode(
     model: Path | str | AssistModel | None = None,
     guidance: GuidanceConfig = GuidanceConfig(),
     exploration: ExplorationConfig = ExplorationConfig(),
+    cue_yield: float = 0.0,
 ) -> Episode:
     """Run one episode to success, failure or time-out; assisted methods use ``model``, a
     checkpoint directory or a loaded model (no model: they render no guidance). An
     ``exploration`` with ``std > 0`` adds exploration torque on the leaders (for data
-    collection; the methods under evaluation run without it)."""
+    collection; the methods under evaluation run without it). ``cue_yield`` > 0 gives
+    every operator that share per second of yielding to a felt cue (a population for a
+    sensitivity study; 0, the presets' value, leaves them as drawn)."""
     spec = get_method(method)
     if exploration.std > 0 and not spec.has_leader:
         raise ConfigError(f"{method!r} has no leader arm to perturb")
@@ -244,6 +257,7 @@ def run_episode(
         model=loaded,
         guidance=guidance,
         exploration=exploration,
+        cue_yield=cue_yield,
     )
     return run.run()
 

@@ -49,6 +49,15 @@ class LeaderSceneConfig:
     timestep: float = 0.002
     base_y: float = 0.30
     leader: LeaderConfig = field(default_factory=LeaderConfig)
+    # The operator's hand on each handle (kg; each episode sets its operator's), held up
+    # by the person (MuJoCo gravcomp), so it adds inertia but no weight to the leader.
+    hand_mass: float = 0.21
+    hand_grip: tuple[float, float, float] = (0.0, 0.02, 0.01)  # m, in the flange frame
+
+
+def hand_inertia(mass: float) -> list[float]:
+    """Inertia of a hand of ``mass`` kg about its centre: a 4 cm-radius solid sphere."""
+    return [0.4 * mass * 0.04**2] * 3
 
 
 def _look_at(eye: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
@@ -174,6 +183,13 @@ def build_leader_scene(config: LeaderSceneConfig = LeaderSceneConfig()) -> Leade
     for side, sign in (("left", 1.0), ("right", -1.0)):
         mount = spec.worldbody.add_body(name=f"{side}_mount", pos=[0, sign * config.base_y, 0])
         arms[side] = add_leader(spec, mount, f"{side}_", config.leader)
+        hand = spec.body(arms[side].arm.flange_body).add_body(
+            name=f"{side}_hand", pos=list(config.hand_grip)
+        )
+        hand.mass = config.hand_mass
+        hand.inertia = hand_inertia(config.hand_mass)
+        hand.explicitinertial = True
+        hand.gravcomp = 1.0
     model = spec.compile()
     qpos = model.qpos0.copy()
     for side in SIDES:

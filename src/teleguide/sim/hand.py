@@ -1,0 +1,319 @@
+"""The operator's hand on a leader's handle: a Cartesian impedance, seen in joint space.
+
+A person holding a handle presents a stiffness and damping *at the hand*, not at each
+joint of the device. Mapped through the leader's handle Jacobian ``J = [J_v; J_w]``
+(from MuJoCo, at the grip point), the hand's joint stiffness is
+
+    K_q = J_v^T K_x J_v + K_rot J_w^T J_w + k_null n n^T
+
+with ``K_x`` an anisotropic 3x3 whose stiff axis runs along the shoulder-hand line,
+and ``n`` the leader's self-motion (the unit null vector of the 6x7 ``J``), which a
+grasp does not constrain: only a soft elbow preference holds it. The damping ``B_q`` has
+the same form. The torque ``tau = c K_q (q_int - q) - c B_q dq`` is the Cartesian law
+``J_v^T (K_x (x_int - x) - B_x v) + J_w^T (K_rot e_rot - B_rot w)`` to first order about
+the current pose, plus the posture term; ``c`` (1 to ``stiffening_max``) is the
+co-contraction of :class:`Stiffening`.
+
+``K_q`` and ``B_q`` change with the pose, slowly next to the servo rate: they are
+recomputed every ``period`` ticks (10 ms by default, the operator's planning period)
+and held in between; ``benchmarks/hand_jacobian_hold.py`` measures that against a
+refresh every tick.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from teleguide.arms import N_JOINTS, SIDES
+from teleguide.sim.backend import SimPlatform
+from teleguide.sim.operator import ArmOperator, OperatorParams
+
+# Where the operator's shoulders are, relative to each leader's base (m): the person sits
+# behind the leaders, shoulders about 0.4 m apart and 0.3 m above the desk, as at a
+# GELLO/FACTR station. It sets only the direction of the stiff axis of ``K_x``.
+SHOULDER_OFFSET = {"left": (-0.30, -0.10, 0.30), "right": (-0.30, 0.10, 0.30)}
+
+
+def hand_matrices(
+    jacp: np.ndarray,
+    jacr: np.ndarray,
+    axis: np.ndarray,
+    stiff: np.ndarray,
+    damp: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``K_q`` and ``B_q`` (n, 7, 7) of ``n`` hands from their handle Jacobians.
+
+    ``jacp`` and ``jacr`` are (n, 3, 7); ``axis`` (n, 3) the unit shoulder-hand
+    directions; ``stiff`` (n, 4) holds the stiffness along the axis and across it (N/m),
+    rotational (Nm/rad) and in the null space (Nm/rad); ``damp`` (n, 3) the damping,
+    translational (N s/m), rotational (Nm s/rad) and in the null space (Nm s/rad).
+    """
+    rows = np.empty((len(jacp), 8, N_JOINTS))
+    _fill_rows(rows, jacp, jacr, axis)
+    return _square(rows, _stiffness_scale(np.asarray(stiff))), _square(
+        rows, _damping_scale(np.asarray(damp))
+    )
+
+
+def _fill_rows(rows: np.ndarray, jacp: np.ndarray, jacr: np.ndarray, axis: np.ndarray) -> None:
+    """The eight rows each impedance is a weighted sum of squares of: the handle's
+    translation (3), its translation along the shoulder-hand axis (1), its rotation (3)
+    and the self-motion (1), per joint."""
+    rows[:, 0:3] = jacp
+    np.einsum("nk,nkj->nj", axis, jacp, out=rows[:, 3])
+    rows[:, 4:7] = jacr
+    # The self-motion: the right singular vector of the 6x7 J with the smallest value.
+    # Row scaling changes nothing while J has full rank; near a singularity the 0.1 m
+    # keeps a turn of the wrist and a shift of the hand comparable.
+    rows[:, 7] = np.linalg.svd(np.concatenate([jacp, 0.1 * jacr], axis=1))[2][:, -1]
+
+
+def _stiffness_scale(stiff: np.ndarray) -> np.ndarray:
+    """Square roots of the weights of the rows of :func:`_fill_rows` for ``K_q``:
+    ``K_x = k_across I + (k_along - k_across) u u^T``, so ``J_v^T K_x J_v`` is
+    ``k_across J_v^T J_v`` plus ``(k_along - k_across)`` times the axis row squared."""
+    k_along, k_across, k_rot, k_null = np.maximum(stiff, 0.0).T
+    along = np.sqrt(np.maximum(k_along - k_across, 0.0))
+    across, rot, null = np.sqrt(k_across), np.sqrt(k_rot), np.sqrt(k_null)
+    return np.stack([across, across, across, along, rot, rot, rot, null], axis=1)
+
+
+def _damping_scale(damp: np.ndarray) -> np.ndarray:
+    """Square roots of the weights of the rows of :func:`_fill_rows` for ``B_q``
+    (isotropic in translation, so the axis row has none)."""
+    b_x, b_rot, b_null = np.sqrt(np.maximum(damp, 0.0)).T
+    return np.stack([b_x, b_x, b_x, 0 * b_x, b_rot, b_rot, b_rot, b_null], axis=1)
+
+
+def _square(rows: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """``A^T A`` with ``A`` the rows times their scales: symmetric positive
+    semi-definite by construction."""
+    weighted = rows * scale[:, :, None]
+    return np.swapaxes(weighted, 1, 2) @ weighted
+
+
+class HandImpedance:
+    """Joint stiffness and damping of the hands on the leaders of one MuJoCo world, one
+    7x7 pair per arm, recomputed from the handle Jacobians every ``period`` calls of
+    :meth:`update`.
+
+    ``handles`` are the body ids the hands hold (the grip points), ``dofs`` the leader
+    joints' dof addresses (one row per arm), ``shoulders`` the shoulder positions in the
+    world. ``stiff`` and ``damp`` give, per arm, the rows of :func:`hand_matrices`.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        handles: Sequence[int],
+        dofs: np.ndarray,
+        shoulders: np.ndarray,
+        stiff: Sequence[Sequence[float]],
+        damp: Sequence[Sequence[float]],
+        period: int = 5,
+    ) -> None:
+        n = len(handles)
+        self.stiff = np.asarray(stiff, dtype=float)
+        self.damp = np.asarray(damp, dtype=float)
+        self.dofs = np.asarray(dofs)
+        if self.dofs.shape != (n, N_JOINTS) or self.stiff.shape != (n, 4):
+            raise ValueError(f"need {n} rows of {N_JOINTS} dofs and of 4 stiffnesses")
+        if self.damp.shape != (n, 3):
+            raise ValueError(f"need {n} rows of 3 dampings, got shape {self.damp.shape}")
+        if period < 1:
+            raise ValueError(f"the Jacobian refresh period is >= 1 tick; got {period}")
+        self.model, self.data = model, data
+        self.handles = np.asarray(handles)
+        self.shoulders = np.asarray(shoulders, dtype=float).reshape(n, 3)
+        self.period = period
+        self.K = np.zeros((n, N_JOINTS, N_JOINTS))
+        self.B = np.zeros((n, N_JOINTS, N_JOINTS))
+        if (self.stiff[:, 0] < self.stiff[:, 1]).any():
+            raise ValueError("the stiffness along the shoulder-hand axis is the larger one")
+        self._k_scale = _stiffness_scale(self.stiff)
+        self._b_scale = _damping_scale(self.damp)
+        self._rows = np.zeros((n, 8, N_JOINTS))
+        self._jac = np.zeros((n, 6, model.nv))  # rows: translation, then rotation
+        self._axis = np.zeros((n, 3))
+        self._index = (np.arange(n)[:, None, None], np.arange(6)[None, :, None], self.dofs[:, None])
+        self._calls = 0
+
+    @classmethod
+    def on_leaders(
+        cls,
+        platform: SimPlatform,
+        params: Sequence[OperatorParams],
+        sides: Sequence[str] = SIDES,
+        period: int = 5,
+    ) -> HandImpedance:
+        """Hands on the leaders of ``platform``: one per side in ``sides``, each with the
+        impedance of its entry in ``params``."""
+        if len(params) != len(sides):
+            raise ValueError(f"need one operator per side {list(sides)}; got {len(params)}")
+        lm = platform.leader_model
+        shoulders = [lm.body(f"{s}_mount").pos + np.array(SHOULDER_OFFSET[s]) for s in sides]
+        terms = [p.impedance() for p in params]
+        return cls(
+            lm,
+            platform.leader_data,
+            [platform.hand_bodies[SIDES.index(s)] for s in sides],
+            np.stack([platform.dadr(lm, platform.leader_joints[s]) for s in sides]),
+            np.array(shoulders),
+            [stiff for stiff, _ in terms],
+            [damp for _, damp in terms],
+            period,
+        )
+
+    @property
+    def null(self) -> np.ndarray:
+        """Each leader's self-motion at the last refresh, unit rows (sign arbitrary)."""
+        return self._rows[:, 7]
+
+    def refresh(self) -> None:
+        """Recompute every arm's ``K_q`` and ``B_q`` at the world's current pose."""
+        m, d, jac = self.model, self.data, self._jac
+        for i, body in enumerate(self.handles):
+            mujoco.mj_jacBody(m, d, jac[i, :3], jac[i, 3:], int(body))
+        arm = jac[self._index]  # (n, 6, 7): the leader joints' columns
+        np.subtract(d.xpos[self.handles], self.shoulders, out=self._axis)
+        self._axis /= np.maximum(np.linalg.norm(self._axis, axis=1, keepdims=True), 1e-9)
+        _fill_rows(self._rows, arm[:, :3], arm[:, 3:], self._axis)
+        self.K[:] = _square(self._rows, self._k_scale)
+        self.B[:] = _square(self._rows, self._b_scale)
+
+    def update(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(K, B)``, one 7x7 per arm, refreshed on the first call and every ``period``
+        calls after it (the arrays are reused: copy them to keep them)."""
+        if self._calls % self.period == 0:
+            self.refresh()
+        self._calls += 1
+        return self.K, self.B
+
+
+class Stiffening:
+    """Co-contraction under a persistent disturbance: a gain ``c`` on the hand's
+    impedance that rises toward ``c_max`` while the felt resistance stays at or above the
+    yield threshold, and relaxes back to 1 after, with time constant ``tau`` (people stiffen
+    along a direction of instability and relax when it passes: Burdet et al. 2001,
+    Franklin et al. 2007)."""
+
+    def __init__(self, c_max: np.ndarray, tau: np.ndarray, threshold: np.ndarray) -> None:
+        self.c_max = np.asarray(c_max, dtype=float)
+        self.tau = np.maximum(np.asarray(tau, dtype=float), 1e-3)
+        self.threshold = np.maximum(np.asarray(threshold, dtype=float), 1e-6)
+        self.gain = np.ones_like(self.c_max)
+
+    def update(self, felt: np.ndarray, dt: float) -> np.ndarray:
+        """Advance by ``dt`` under the felt resistance (Nm, one per arm); the gains."""
+        drive = np.minimum(np.asarray(felt) / self.threshold, 1.0)
+        target = 1.0 + (self.c_max - 1.0) * drive
+        self.gain += np.minimum(dt / self.tau, 1.0) * (target - self.gain)
+        return self.gain
+
+
+class Hands:
+    """Both hands of one operator: each :class:`ArmOperator` plans its intention at
+    ``intent_period`` (100 Hz); the servo-rate part, the intention interpolated in
+    between and the hand's impedance on the leader, runs on all arms as rows of one
+    array. ``impedance`` gives each hand's joint stiffness and damping on its leader
+    (:class:`~teleguide.sim.hand.HandImpedance`); hands without a leader under them
+    (a VR controller, the bare-hands method) need none.
+    """
+
+    def __init__(self, arms: list[ArmOperator], impedance: HandImpedance | None = None) -> None:
+        if not arms or len({a.intent_period for a in arms}) != 1:
+            raise ValueError("hands need at least one arm, all with one intent period")
+        self.arms = arms
+        self.impedance = impedance
+        self.period = arms[0].intent_period
+        n = len(arms)
+        self.stiffening = Stiffening(
+            c_max=np.array([a.p.stiffening_max for a in arms]),
+            tau=np.array([a.p.stiffening_time for a in arms]),
+            threshold=np.array([a.p.yield_threshold for a in arms]),
+        )
+        self._reaction = np.array([max(a.p.haptic_reaction, 1e-3) for a in arms])
+        self._previous, self._target = np.zeros((n, N_JOINTS)), np.zeros((n, N_JOINTS))
+        self._torque, self._felt = np.zeros((n, N_JOINTS)), np.zeros(n)
+        self._held = np.zeros((n, N_JOINTS))  # where the leaders hold the hands, at a plan
+        self._error = np.zeros((n, N_JOINTS))
+        self._drag = np.zeros((n, N_JOINTS))
+        self._push = np.zeros(n)
+        self._travel = np.zeros((n, N_JOINTS))  # each arm's direction of travel, unit rows
+        self._travel_peak = np.zeros(n)  # max |travel| per row
+        self._t_last = 0.0  # when the arms last planned (they plan together)
+        self._planned = False
+        self._on_leader = False  # the plans see where the leaders hold the hands
+        self.started = False
+
+    def start(self, q_l: np.ndarray) -> None:
+        """Take hold of the leaders (or controllers) where they are, one row per arm."""
+        for arm, q in zip(self.arms, q_l, strict=True):
+            arm.start(q)
+        self._held[:] = q_l
+        self._torque[:] = 0.0
+        self.started = True
+
+    def intention(self, t: float) -> np.ndarray:
+        """The intended leader angles at ``t``, one row per arm: each arm's plan at
+        ``intent_period``, interpolated linearly in between (the hand's impedance acts
+        every servo tick on a continuous intention)."""
+        if not self.started:
+            raise RuntimeError("start() the hands on the leaders first")
+        if not self._planned or t - self._t_last >= self.period - 1e-9:
+            self._previous[:] = self._target
+            for i, arm in enumerate(self.arms):
+                held = self._held[i] if self._on_leader else None
+                self._target[i] = arm.update(t, float(self._felt[i]), held)
+                self._travel[i] = arm.travel
+            np.abs(self._travel).max(axis=1, out=self._travel_peak)
+            if not self._planned:
+                self._previous[:] = self._target
+                self._planned = True
+            self._t_last = t
+        s = min((t - self._t_last) / self.period, 1.0)
+        out = self._target - self._previous
+        out *= s
+        out += self._previous
+        return out
+
+    @property
+    def gain(self) -> np.ndarray:
+        """Each hand's co-contraction gain on its impedance (1 relaxed, one per arm)."""
+        return self.stiffening.gain
+
+    def torque(self, t: float, q_l: np.ndarray, dq_l: np.ndarray) -> np.ndarray:
+        """Joint torque of each hand on its leader, ``c (K_q (q_int - q_l) - B_q dq_l)``,
+        one row per arm (the array is reused: copy it to keep it)."""
+        if self.impedance is None:
+            raise RuntimeError("hands on leaders need an impedance (a HandImpedance)")
+        if not self.started:
+            self.start(q_l)
+        self._on_leader = True
+        # What a hand feels as resistance: the part of the torque it last had to apply
+        # that pushes along its own direction of travel (moving a gravity-compensated
+        # leader freely takes little), in the same per-joint peak as the torque itself,
+        # smoothed over its reaction time. A push across its path or a pull along it
+        # displaces the hand against its stiffness but does not block it.
+        # (Without the plan's 1e-9 tolerance: a tick that rounds short skips this update,
+        # as the calibrated operators always have.)
+        if t - self._t_last >= self.period or not self._planned:
+            np.einsum("ij,ij->i", self._torque, self._travel, out=self._push)
+            np.maximum(self._push, 0.0, out=self._push)
+            self._push *= self._travel_peak
+            dt = t - self._t_last
+            alpha = np.minimum(1.0, dt / self._reaction)
+            self._felt += alpha * (self._push - self._felt)
+            self.stiffening.update(self._felt, dt)
+            self._held[:] = q_l
+        stiffness, damping = self.impedance.update()
+        np.subtract(self.intention(t), q_l, out=self._error)
+        np.einsum("nij,nj->ni", stiffness, self._error, out=self._torque)
+        np.einsum("nij,nj->ni", damping, dq_l, out=self._drag)
+        self._torque -= self._drag
+        self._torque *= self.stiffening.gain[:, None]
+        return self._torque
