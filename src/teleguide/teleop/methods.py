@@ -73,11 +73,14 @@ class ForceFeedbackConfig:
     # First-order low-pass on the external torque, Hz: contact make-and-break is an
     # impulse train that a light leader would otherwise rattle on (0 disables it).
     filter_hz: float = 10.0
-    # Viscous damping rendered on a leader while its follower is in contact, Nm s/rad:
-    # a stiff follower reflected onto a light leader held by a compliant hand is a
-    # limit cycle otherwise (contact, push-back, release, impact); damping injected
-    # during contact keeps the loop passive without making free motion feel heavy.
-    contact_damping: float = 0.15
+    # Viscous damping rendered on a leader while its follower is in contact, Nm s/rad.
+    # It kept the loop passive when the simulated hand was a stiff, nearly undamped
+    # joint spring (30 Nm/rad, 0.3 Nm s/rad): a stiff follower reflected onto a light
+    # leader was a limit cycle then. The measured hand brings its own damping, and on its
+    # 2-4 Nm/rad wrist 0.15 drags a carried part behind the operator's intent for as
+    # long as the grasp is a contact (expert box_open 7/12 with it, 11/12 without, seeds
+    # 10000-10011; novice peg and pen e-stops the same either way), so it is off.
+    contact_damping: float = 0.0
     servo_dt: float = 0.002  # s, period the filter runs at
 
 
