@@ -136,6 +136,25 @@ def test_a_blocked_hand_stiffens(platform):
     assert 1.5 < gain_after(blocked=True) <= EXPERT.stiffening_max + 1e-9
 
 
+def test_a_hand_braces_where_it_expects_to_push(platform):
+    """Pressing or turning something it expects to meet, the hand co-contracts ahead of
+    any disturbance, to ``contact_stiffening``; elsewhere it stays relaxed."""
+
+    def gain_after(expect_contact: bool) -> float:
+        target = lambda seen: seen["thing"]  # noqa: E731
+        script = [Waypoint(target, 0.0, expect_contact=expect_contact)]
+        op, hands, q = _hand_on(platform, EXPERT, script)
+        for tick in range(1000):
+            t = 0.002 * tick
+            op.observe(t, {"thing": np.array([0.45, 0.40, 0.80])})
+            torque = hands.torque(t, q[None], np.zeros((1, 7)))
+            q = q + np.linalg.solve(hands.gain[0] * hands.impedance.K[0], torque[0])
+        return float(hands.gain[0])
+
+    assert gain_after(expect_contact=False) < 1.1
+    assert gain_after(expect_contact=True) == pytest.approx(EXPERT.contact_stiffening, abs=0.05)
+
+
 def _hand_on(platform, params, script=None):
     kin = ArmKinematics()
     _, rot = kin.fk(XARM7_HOME)

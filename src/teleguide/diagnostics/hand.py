@@ -1,8 +1,10 @@
 """How the simulated hand gives under a torque on the leader it holds still.
 
 :func:`hold_still` applies a constant torque to one leader (gravity-compensated, no
-tremor) while an operator's hand holds the handle where it is, and returns how far each
-joint has moved when it settles. It measures the instrument itself: the examples and the
+tremor) while an operator's relaxed hand holds the handle where it is, and returns how far
+each joint has moved when it settles. Relaxed: the hand does not co-contract against the
+torque (it would, up to ``stiffening_max``, within a few tenths of a second), so what is
+measured is the impedance itself. It measures the instrument itself: the examples and the
 tests read the hand's impedance through it, by simulation rather than by formula.
 """
 
@@ -48,7 +50,7 @@ def hold_still(
     hands = None
     if params is not None:
         platform.set_hand_mass(params.hand_mass)
-        still = replace(params, tremor=0.0)
+        still = replace(params, tremor=0.0, stiffening_max=1.0)
         arm = ArmOperator(
             still, [], platform.couplings[side], ArmKinematics(), np.zeros(3), np.eye(3),
             np.random.default_rng(0),

@@ -122,10 +122,13 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     fps = round(1.0 / SessionConfig().policy_dt)
     assisted = get_method(config.method).needs_model
     # Provenance first: a missing checkpoint is refused before the folder is made.
-    made_by = {"code": code_fingerprint(), "model": model_fingerprint(config.model)}
+    made_by: dict[str, object] = {
+        "code": code_fingerprint(),
+        "model": model_fingerprint(config.model),
+        "cue_yield": config.cue_yield,  # the operators' population, beyond their skill
+    }
     writer = DatasetWriter(out, fps, features(task.feature_names(), assisted=assisted))
     # Episodes record their exploration themselves; a folder keeps one setting.
-    made_by["cue_yield"] = config.cue_yield
     _check_made_by(out, writer.episodes, {**made_by, **config.exploration.record()})
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
     jobs = [

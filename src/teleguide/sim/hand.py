@@ -196,10 +196,11 @@ class HandImpedance:
 
 class Stiffening:
     """Co-contraction under a persistent disturbance: a gain ``c`` on the hand's
-    impedance that rises toward ``c_max`` while the felt resistance stays at or above the
-    yield threshold, and relaxes back to 1 after, with time constant ``tau`` (people stiffen
-    along a direction of instability and relax when it passes: Burdet et al. 2001,
-    Franklin et al. 2007)."""
+    impedance that rises toward ``c_max`` while the hand has to push to hold its intent
+    (its torque above ``threshold``, fully at twice that), and relaxes back to 1 after,
+    with time constant ``tau`` (people stiffen against a disturbance and relax when it
+    passes: Burdet et al. 2001, Franklin et al. 2007). The torque that balances a
+    disturbance does not grow with the stiffness, so the gain cannot run away."""
 
     def __init__(self, c_max: np.ndarray, tau: np.ndarray, threshold: np.ndarray) -> None:
         self.c_max = np.asarray(c_max, dtype=float)
@@ -207,10 +208,14 @@ class Stiffening:
         self.threshold = np.maximum(np.asarray(threshold, dtype=float), 1e-6)
         self.gain = np.ones_like(self.c_max)
 
-    def update(self, felt: np.ndarray, dt: float) -> np.ndarray:
-        """Advance by ``dt`` under the felt resistance (Nm, one per arm); the gains."""
-        drive = np.minimum(np.asarray(felt) / self.threshold, 1.0)
+    def update(self, effort: np.ndarray, dt: float, floor: np.ndarray | None = None) -> np.ndarray:
+        """Advance by ``dt`` with the hand's torque on the leader (Nm, its largest joint,
+        one per arm) and, where given, a gain it holds at least (a push it expects); the
+        gains."""
+        drive = np.clip(np.asarray(effort) / self.threshold - 1.0, 0.0, 1.0)
         target = 1.0 + (self.c_max - 1.0) * drive
+        if floor is not None:
+            target = np.maximum(target, floor)
         self.gain += np.minimum(dt / self.tau, 1.0) * (target - self.gain)
         return self.gain
 
@@ -239,6 +244,9 @@ class Hands:
         self._reaction = np.array([max(a.p.haptic_reaction, 1e-3) for a in arms])
         self._previous, self._target = np.zeros((n, N_JOINTS)), np.zeros((n, N_JOINTS))
         self._torque, self._felt = np.zeros((n, N_JOINTS)), np.zeros(n)
+        self._effort = np.zeros(n)  # the hand's torque (largest joint), as it feels it
+        self._braced = np.array([a.p.contact_stiffening for a in arms])
+        self._floor = np.ones(n)
         self._held = np.zeros((n, N_JOINTS))  # where the leaders hold the hands, at a plan
         self._error = np.zeros((n, N_JOINTS))
         self._drag = np.zeros((n, N_JOINTS))
@@ -308,7 +316,11 @@ class Hands:
             dt = t - self._t_last
             alpha = np.minimum(1.0, dt / self._reaction)
             self._felt += alpha * (self._push - self._felt)
-            self.stiffening.update(self._felt, dt)
+            # Stiffening answers any push the hand must hold against, across its path too.
+            self._effort += alpha * (np.abs(self._torque).max(axis=1) - self._effort)
+            for i, arm in enumerate(self.arms):
+                self._floor[i] = self._braced[i] if arm.expects_contact else 1.0
+            self.stiffening.update(self._effort, dt, self._floor)
             self._held[:] = q_l
         stiffness, damping = self.impedance.update()
         np.subtract(self.intention(t), q_l, out=self._error)

@@ -53,8 +53,12 @@ class OperatorParams:
       resolves that redundancy in software); an order of magnitude below the tens of
       Nm/rad the hand presents at the shoulder joints.
     - ``stiffening_max`` and ``stiffening_time``: co-contraction under a disturbance that
-      persistently opposes the intent, up to about 2x with a time constant of 0.2-0.5 s
-      (Burdet et al. 2001; Franklin et al. 2007), relaxing after.
+      persistently opposes the intent (the hand's torque beyond ``yield_threshold``), up to
+      about 2x with a time constant of 0.2-0.5 s (Burdet et al. 2001; Franklin et al.
+      2007), relaxing after. ``contact_stiffening``: the same co-contraction braced for
+      ahead, while the hand holds or pushes where it expects contact (pressing a box down,
+      turning a lid round its hinge, pulling a cap): people co-contract before a contact
+      they anticipate, not only after it disturbs them (Lacquaniti & Maioli 1989).
     - ``cue_yield`` (1/s): the share per second of a felt displacement, not opposed to the
       hand's own travel, that it adopts as its new intent instead of pulling back (people
       read haptic force as a cue: Takagi et al. 2017). How much they do is unknown: it is a
@@ -89,6 +93,7 @@ class OperatorParams:
     posture_damping: float = 0.1  # Nm s/rad
     stiffening_max: float = 2.0  # x the impedance under a persistent disturbance
     stiffening_time: float = 0.3  # s
+    contact_stiffening: float = 2.0  # x the impedance where the script expects a push
     cue_yield: float = 0.0  # 1/s
 
     def impedance(self) -> tuple[tuple[float, float, float, float], tuple[float, float, float]]:
@@ -282,6 +287,11 @@ class ArmOperator:
             q = self.kin.ik(p0 + s * (p1 - p0), mat.reshape(3, 3), q_init=q).q
             path.append(self.S.to_leader(q))
         return np.array(path), distance
+
+    @property
+    def expects_contact(self) -> bool:
+        """Whether the current segment is one where the hand expects to push."""
+        return self.index >= 0 and self.script[self.index].expect_contact
 
     def _can_start(self, index: int) -> bool:
         after = self.script[index].after
