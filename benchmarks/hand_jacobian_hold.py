@@ -7,7 +7,7 @@ the impedance held that many ticks; every tick the torque the held matrices give
 compared with the torque a fresh refresh would give at the same state. Then the same
 seeds run with a refresh every tick, and outcomes and completion times are compared.
 
-    .venv/bin/python benchmarks/hand_jacobian_hold.py --episodes 8 --periods 5 10
+    .venv/bin/python benchmarks/hand_jacobian_hold.py --episodes 4 --periods 5 10 20
 """
 
 from __future__ import annotations
@@ -47,7 +47,8 @@ def run(task: str, skill: str, seed: int, period: int) -> tuple[bool, float, flo
 
     def compare(t, leader, follower) -> None:
         hook(t, leader, follower)
-        stiffness, damping = fresh.update()
+        fresh.update()
+        stiffness, damping = fresh.K, fresh.B
         _, dq = episode._leaders.joint_arrays()  # type: ignore[union-attr]
         torque = np.einsum("nij,nj->ni", stiffness, hands._error)
         torque -= np.einsum("nij,nj->ni", damping, dq)
@@ -67,7 +68,7 @@ def main() -> None:
     parser.add_argument("--skills", nargs="+", default=["expert", "novice"])
     parser.add_argument("--episodes", type=int, default=4)
     parser.add_argument("--seed", type=int, default=20_000)
-    parser.add_argument("--periods", type=int, nargs="+", default=[5, 10])
+    parser.add_argument("--periods", type=int, nargs="+", default=[5, 10, 20])
     args = parser.parse_args()
     print(
         "| task | skill | period (ticks) | torque error p50 / p99 | same outcome "

@@ -15,9 +15,8 @@ the current pose, plus the posture term; ``c`` (1 to ``stiffening_max``) is the
 co-contraction of :class:`Stiffening`.
 
 ``K_q`` and ``B_q`` change with the pose, slowly next to the servo rate: they are
-recomputed every ``period`` ticks (10 ms by default, the operator's planning period)
-and held in between; ``benchmarks/hand_jacobian_hold.py`` measures that against a
-refresh every tick.
+recomputed every ``period`` ticks (20 ms by default) and held in between;
+``benchmarks/hand_jacobian_hold.py`` measures that against a refresh every tick.
 """
 
 from __future__ import annotations
@@ -114,7 +113,7 @@ class HandImpedance:
         shoulders: np.ndarray,
         stiff: Sequence[Sequence[float]],
         damp: Sequence[Sequence[float]],
-        period: int = 5,
+        period: int = 10,
     ) -> None:
         n = len(handles)
         self.stiff = np.asarray(stiff, dtype=float)
@@ -132,6 +131,8 @@ class HandImpedance:
         self.period = period
         self.K = np.zeros((n, N_JOINTS, N_JOINTS))
         self.B = np.zeros((n, N_JOINTS, N_JOINTS))
+        # [K | -B]: the torque is this times the stacked (q_int - q, dq), one product a tick.
+        self.law = np.zeros((n, N_JOINTS, 2 * N_JOINTS))
         if (self.stiff[:, 0] < self.stiff[:, 1]).any():
             raise ValueError("the stiffness along the shoulder-hand axis is the larger one")
         self._k_scale = _stiffness_scale(self.stiff)
@@ -148,7 +149,7 @@ class HandImpedance:
         platform: SimPlatform,
         params: Sequence[OperatorParams],
         sides: Sequence[str] = SIDES,
-        period: int = 5,
+        period: int = 10,
     ) -> HandImpedance:
         """Hands on the leaders of ``platform``: one per side in ``sides``, each with the
         impedance of its entry in ``params``."""
@@ -184,14 +185,17 @@ class HandImpedance:
         _fill_rows(self._rows, arm[:, :3], arm[:, 3:], self._axis)
         self.K[:] = _square(self._rows, self._k_scale)
         self.B[:] = _square(self._rows, self._b_scale)
+        self.law[:, :, :N_JOINTS] = self.K
+        np.negative(self.B, out=self.law[:, :, N_JOINTS:])
 
-    def update(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(K, B)``, one 7x7 per arm, refreshed on the first call and every ``period``
-        calls after it (the arrays are reused: copy them to keep them)."""
-        if self._calls % self.period == 0:
+    def update(self) -> bool:
+        """Refresh on the first call and every ``period`` calls after it; whether this
+        call did (``K``, ``B`` and ``law`` are then new)."""
+        fresh = self._calls % self.period == 0
+        if fresh:
             self.refresh()
         self._calls += 1
-        return self.K, self.B
+        return fresh
 
 
 class Stiffening:
@@ -243,13 +247,18 @@ class Hands:
         )
         self._reaction = np.array([max(a.p.haptic_reaction, 1e-3) for a in arms])
         self._previous, self._target = np.zeros((n, N_JOINTS)), np.zeros((n, N_JOINTS))
-        self._torque, self._felt = np.zeros((n, N_JOINTS)), np.zeros(n)
+        self._felt = np.zeros(n)
         self._effort = np.zeros(n)  # the hand's torque (largest joint), as it feels it
+        self._torque_column = np.zeros((n, N_JOINTS, 1))
+        self._torque = self._torque_column[:, :, 0]  # a view: the law writes it
         self._braced = np.array([a.p.contact_stiffening for a in arms])
         self._floor = np.ones(n)
         self._held = np.zeros((n, N_JOINTS))  # where the leaders hold the hands, at a plan
-        self._error = np.zeros((n, N_JOINTS))
-        self._drag = np.zeros((n, N_JOINTS))
+        # (q_int - q, dq) stacked, and the torque, as the columns the law multiplies.
+        self._state = np.zeros((n, 2 * N_JOINTS, 1))
+        self._error = self._state[:, :N_JOINTS, 0]
+        self._velocity = self._state[:, N_JOINTS:, 0]
+        self._law = np.zeros((n, N_JOINTS, 2 * N_JOINTS))  # the impedance's, times the gain
         self._push = np.zeros(n)
         self._travel = np.zeros((n, N_JOINTS))  # each arm's direction of travel, unit rows
         self._travel_peak = np.zeros(n)  # max |travel| per row
@@ -322,10 +331,12 @@ class Hands:
                 self._floor[i] = self._braced[i] if arm.expects_contact else 1.0
             self.stiffening.update(self._effort, dt, self._floor)
             self._held[:] = q_l
-        stiffness, damping = self.impedance.update()
+            replan = True
+        else:
+            replan = False
+        if self.impedance.update() or replan:
+            np.multiply(self.impedance.law, self.stiffening.gain[:, None, None], out=self._law)
         np.subtract(self.intention(t), q_l, out=self._error)
-        np.einsum("nij,nj->ni", stiffness, self._error, out=self._torque)
-        np.einsum("nij,nj->ni", damping, dq_l, out=self._drag)
-        self._torque -= self._drag
-        self._torque *= self.stiffening.gain[:, None]
+        self._velocity[:] = dq_l
+        np.matmul(self._law, self._state, out=self._torque_column)
         return self._torque
