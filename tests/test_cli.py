@@ -45,6 +45,7 @@ def _refusal(args: list[str], cwd) -> str:
         ),
         (["collect", "--task", "peg_insert", "--seed=-1"], "seed >= 0"),
         (["evaluate", "--methods", "factr", "--seed=-3"], "seed >= 0"),
+        (["evaluate", "--methods", "factr", "--cue-yield=-1"], "cue_yield must be finite"),
         (["train", "--dataset", "d", "--out", "o", "--save-every", "0"], "save_every must be"),
         (["train", "--dataset", "d", "--out", "o", "--tau-quantile", "2"], "tau_quantile must"),
     ],

@@ -30,8 +30,27 @@ def test_worker_count_does_not_change_the_result(tmp_path):
     assert one == two
 
 
+def test_a_collection_sets_its_populations_cue_yield_and_keeps_to_it(tmp_path):
+    """``--cue-yield`` gives every operator of the collection that yield, recorded with
+    each episode; a folder collected with one yield refuses another."""
+    collect(CollectConfig("peg_insert", episodes=1, seed=5, out=tmp_path, cue_yield=1.5), False)
+    episode = load_dataset(tmp_path).episodes[0]
+    assert json.loads(episode["operator"])["cue_yield"] == 1.5
+    assert episode["cue_yield"] == 1.5
+    with pytest.raises(TeleguideError, match="cue_yield"):
+        collect(CollectConfig("peg_insert", episodes=2, seed=5, out=tmp_path), False)
+
+
 @pytest.mark.parametrize(
-    "kwargs", [{"task": "nope"}, {"method": "nope"}, {"operators": "wizards"}, {"episodes": 0}]
+    "kwargs",
+    [
+        {"task": "nope"},
+        {"method": "nope"},
+        {"operators": "wizards"},
+        {"episodes": 0},
+        {"cue_yield": -1.0},
+        {"cue_yield": float("nan")},
+    ],
 )
 def test_bad_configs_are_rejected(kwargs):
     args = {"task": "peg_insert", **kwargs}
