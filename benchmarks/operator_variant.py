@@ -17,6 +17,8 @@ import multiprocessing as mp
 from collections import Counter
 from dataclasses import replace
 
+_PATCHED: list[bool] = []
+
 
 def _run(job: tuple[str, str, int, dict[str, float], float | None]) -> str:
     task, skill, seed, overrides, contact_damping = job
@@ -25,7 +27,8 @@ def _run(job: tuple[str, str, int, dict[str, float], float | None]) -> str:
     from teleguide.sim.rollout import run_episode
 
     operator.SKILLS[skill] = replace(operator.SKILLS[skill], **overrides)
-    if contact_damping is not None:
+    if contact_damping is not None and not _PATCHED:  # once per worker process
+        _PATCHED.append(True)
         base = backend.ForceFeedbackConfig
 
         def config(**kwargs):  # the session builds its config with servo_dt only

@@ -124,7 +124,7 @@ def test_a_blocked_hand_stiffens(platform):
 
     def gain_after(blocked: bool) -> float:
         op, hands, q = _hand_on(platform, EXPERT)
-        for tick in range(500):
+        for tick in range(1500):  # 3 s, ten time constants
             t = 0.002 * tick
             op.observe(t, {"thing": np.array([0.45, 0.40, 0.80])})
             torque = hands.torque(t, q[None], np.zeros((1, 7)))
@@ -133,7 +133,9 @@ def test_a_blocked_hand_stiffens(platform):
         return float(hands.gain[0])
 
     assert gain_after(blocked=False) < 1.1
-    assert 1.5 < gain_after(blocked=True) <= EXPERT.stiffening_max + 1e-9
+    blocked = gain_after(blocked=True)
+    assert blocked > 1.5  # it stiffened
+    assert blocked == pytest.approx(EXPERT.stiffening_max, abs=0.1)  # and by up to 2x
 
 
 def test_a_hand_braces_where_it_expects_to_push(platform):

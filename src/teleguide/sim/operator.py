@@ -85,7 +85,7 @@ class OperatorParams:
     yield_threshold: float = 0.2
     haptic_reaction: float = 0.10  # s, touch is felt faster than sight is acted on
     back_off: float = 0.5  # how fast (relative to its pace) it backs off under resistance
-    hand_anisotropy: float = 2.0  # along the shoulder-hand line / across it: 150-300 N/m
+    hand_anisotropy: float = 2.0  # stiffness along the shoulder-hand line / across it
     hand_mass: float = 0.21  # kg
     wrist_stiffness: float = 2.5  # Nm/rad: passive 1.5, raised by the grip on the handle
     wrist_damping: float = 0.03  # Nm s/rad
