@@ -28,6 +28,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=10_000)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", default="", help="also write every trial here")
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        help="s per episode (default: the task's 30 s, as in data collection)",
+    )
     args = parser.parse_args()
     try:  # names are checked here, not in a worker process
         for task in args.tasks:
@@ -46,6 +52,7 @@ def main() -> None:
         trials=args.episodes,
         seed=args.seed,
         workers=args.workers,
+        time_limit=args.time_limit,
     )
     print(outcome_table(results))
     stops = estops_by_method(results)

@@ -25,6 +25,7 @@ class Trial:
     seed: int
     cause: str
     time: float
+    attempts: int = 1  # 1 + the recoverable misses the operator retried
 
     @property
     def success(self) -> bool:
@@ -32,12 +33,18 @@ class Trial:
         return self.cause == "success"
 
 
-def _run(job: tuple[str, str, str, int]) -> Trial:
-    task, method, skill, seed = job
-    episode = run_episode(task, method, skill, seed)
+def _run(job: tuple[str, str, str, int, float | None]) -> Trial:
+    task, method, skill, seed, time_limit = job
+    episode = run_episode(task, method, skill, seed, time_limit=time_limit)
     outcome = episode.outcome
     return Trial(
-        task=task, method=method, skill=skill, seed=seed, cause=outcome.cause, time=outcome.time
+        task=task,
+        method=method,
+        skill=skill,
+        seed=seed,
+        cause=outcome.cause,
+        time=outcome.time,
+        attempts=episode.attempts,
     )
 
 
@@ -49,11 +56,17 @@ def compare(
     seed: int = 10_000,
     workers: int = 2,
     progress: bool = True,
+    time_limit: float | None = None,
 ) -> list[Trial]:
     """Run every task x method x skill x trial; returns the trials in job order
-    (assisted methods are evaluated with their models by :mod:`teleguide.eval`)."""
+    (assisted methods are evaluated with their models by :mod:`teleguide.eval`).
+    ``time_limit`` (s) replaces the task's 30 s, as an evaluation protocol does."""
     jobs = [
-        (t, m, s, seed + i) for t in tasks for m in methods for s in skills for i in range(trials)
+        (t, m, s, seed + i, time_limit)
+        for t in tasks
+        for m in methods
+        for s in skills
+        for i in range(trials)
     ]
     if workers == 1:
         return [_run(j) for j in tqdm(jobs, disable=not progress)]

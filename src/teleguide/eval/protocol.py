@@ -51,6 +51,12 @@ class EvalConfig:
     # 1/s, every operator's yield to a felt cue (OperatorParams.cue_yield): a population
     # for sensitivity studies; 0, the presets' value, leaves the operators as drawn.
     cue_yield: float = 0.0
+    # s per trial. The data episodes keep the paper's 30 s; its Table I times run past
+    # that (cup handover 60-98 s, box opening 144 s and more), so an evaluation cannot
+    # share the data's limit without cutting off the retries it means to measure. The
+    # scripted operators here finish in 8-30 s: 60 s leaves room for two or three
+    # attempts without letting a stuck trial run for minutes.
+    time_limit: float = 60.0
 
     def __post_init__(self) -> None:
         for task in self.tasks:
@@ -61,6 +67,8 @@ class EvalConfig:
             check_name("skill", skill, SKILLS)
         if not (self.tasks and self.methods and self.skills):
             raise ConfigError("EvalConfig needs at least one task, method and skill")
+        if not (math.isfinite(self.time_limit) and self.time_limit > 0):
+            raise ConfigError(f"time_limit must be finite and > 0 (s); got {self.time_limit}")
         if not (math.isfinite(self.cue_yield) and self.cue_yield >= 0):
             raise ConfigError(f"cue_yield must be finite and >= 0 (1/s); got {self.cue_yield}")
         if self.trials < 1 or self.workers < 1 or self.seed < 0:
@@ -113,6 +121,8 @@ class TrialRecord:
     code: str = ""  # fingerprint of the simulation code that ran it
     guidance: str = ""  # fingerprint of the guidance setting ("" without assistance)
     cue_yield: float = 0.0  # 1/s, the operators' yield to a felt cue
+    attempts: int = 1  # tries at the task (1 + the recoverable misses retried)
+    time_limit: float = 30.0  # s the trial was given
 
     @property
     def key(self) -> str:
@@ -127,6 +137,7 @@ class TrialRecord:
             self.guidance,
             self.code,
             self.cue_yield,
+            self.time_limit,
         )
 
 
@@ -146,6 +157,7 @@ class TrialJob:
     model: str | None
     guidance: GuidanceConfig
     cue_yield: float = 0.0
+    time_limit: float = 60.0
 
 
 def run_trial(job: TrialJob) -> TrialRecord:
@@ -158,6 +170,7 @@ def run_trial(job: TrialJob) -> TrialRecord:
         model=job.model,
         guidance=job.guidance,
         cue_yield=job.cue_yield,
+        time_limit=job.time_limit,
     )
     f = episode.frames
     if "assist.g" in f:
@@ -184,6 +197,8 @@ def run_trial(job: TrialJob) -> TrialRecord:
         mean_abs_a_minus_a_tele=departure,
         operator_effort=episode.operator_effort,
         cue_yield=job.cue_yield,
+        attempts=episode.attempts,
+        time_limit=job.time_limit,
     )
 
 
@@ -226,7 +241,15 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
         for i in range(config.trials):
             skill, seed = config.skills[i % len(config.skills)], config.seed + i
             key = _job_key(
-                task, method, i, skill, seed, *made_by[task, method], code, config.cue_yield
+                task,
+                method,
+                i,
+                skill,
+                seed,
+                *made_by[task, method],
+                code,
+                config.cue_yield,
+                config.time_limit,
             )
             wanted.append(key)
             if key not in done:
@@ -239,6 +262,7 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
                     model=None if model is None else str(model),
                     guidance=config.guidance,
                     cue_yield=config.cue_yield,
+                    time_limit=config.time_limit,
                 )
                 jobs.append(job)
     total = len(config.tasks) * len(config.methods) * config.trials

@@ -46,6 +46,8 @@ class Episode:
     # methods without a leader (nothing is held).
     operator_effort: float | None = None
     exploration: ExplorationConfig = ExplorationConfig()  # torque on the leaders, if any
+    # Tries at the task: 1, plus one for each recoverable miss the operator undid.
+    attempts: int = 1
 
     @property
     def event_frame(self) -> int | None:
@@ -67,6 +69,7 @@ class Episode:
             "duration_s": self.outcome.time,
             "event_time_s": self.outcome.event_time,
             "event_frame": self.event_frame,
+            "attempts": self.attempts,
             "detail": self.outcome.detail,
             "operator": asdict(self.operator),
             **self.exploration.record(),
@@ -115,6 +118,7 @@ def episode_record(episode: Episode, operators: str) -> dict:
         "skill": episode.skill,
         "operators": operators,
         "seed": int(episode.seed),
+        "attempts": int(episode.attempts),
         "detail": episode.outcome.detail,
         "operator": json.dumps(asdict(episode.operator), sort_keys=True),
         **{k: float(v) for k, v in episode.exploration.record().items()},

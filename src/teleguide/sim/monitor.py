@@ -1,5 +1,6 @@
-"""Episode monitor: success, generic failures (e-stop, object lost, time-out) and the
-task's own irreversible failures, with the instant each first happened.
+"""Episode monitor: success, generic failures (e-stop, object lost, time-out), the
+task's own irreversible failures and an operator giving up, with the instant each first
+happened.
 """
 
 from __future__ import annotations
@@ -50,8 +51,11 @@ class Monitor:
         model: mujoco.MjModel,
         scene: SceneConfig,
         limits: SafetyLimits = SafetyLimits(),
+        time_limit: float | None = None,
     ) -> None:
         self.task, self.model, self.scene, self.limits = task, model, scene, limits
+        # s: the task's own (the paper's 30 s data episodes) unless the protocol sets one.
+        self.time_limit = task.time_limit if time_limit is None else time_limit
         self._joint_limit = np.asarray(limits.joint_torque)
         self._filtered = np.zeros((len(SIDES), len(limits.joint_torque)))  # row per side
         self._ratio = np.zeros_like(self._filtered)
@@ -135,9 +139,16 @@ class Monitor:
                 return self._end(False, "object_off_table", t, t)
         if state.success:
             return self._end(True, "success", t, None)
-        if t >= self.task.time_limit:
+        if t >= self.time_limit:
             return self._end(False, "timeout", t, t)
         return None
+
+    def give_up(self, t: float, cause: str) -> Outcome:
+        """The operator ran out of attempts at a recoverable step: the episode fails now,
+        with the step's cause, and this instant is its failure frame."""
+        if self.outcome is not None:
+            return self.outcome
+        return self._end(False, cause, t, t, "attempts exhausted")
 
     def _contacts(self, data: mujoco.MjData) -> str:
         pairs = set()

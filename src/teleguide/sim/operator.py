@@ -26,6 +26,7 @@ from teleguide.arms import N_JOINTS
 from teleguide.errors import check_name
 from teleguide.robot.coupling import JointCoupling
 from teleguide.robot.kinematics import ArmKinematics
+from teleguide.sim.pace import CarefulPace
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,22 @@ class OperatorParams:
       read haptic force as a cue: Takagi et al. 2017). How much they do is unknown: it is a
       knob for sensitivity studies, 0 in every preset.
 
+    Pace and persistence (:mod:`teleguide.sim.pace`):
+
+    - ``pace_reference``: the per-axis uncertainty of its own tool, as it sees it, at
+      which careful segments (``speed_scale`` < 1) run at the script's speed; about the
+      finest tolerance here (2 mm of peg clearance behind a 4 mm chamfer). Seeing more
+      jitter or lag slows it, seeing less speeds it up, within ``pace_min`` and
+      ``pace_max`` (movement time grows with endpoint uncertainty over tolerance: Fitts
+      1954, Meyer et al. 1988; and with display lag: MacKenzie & Ware 1993). Novices
+      keep a narrower, slower range. ``pace_time``: how fast its estimates follow.
+    - ``contact_feel``: felt resistance (Nm) it notices as contact, about half the
+      resistance at which it stops pressing; ``contact_slowdown``: the pace it keeps for
+      the rest of a careful segment once it has felt contact (a guarded move).
+    - ``give_up_time``: how long it stays blocked before it judges the attempt missed;
+      ``max_attempts``: attempts at a recoverable step (a peg on the rim, a cup set down
+      off target) before it gives the episode up.
+
     ``sample_operator`` jitters the fields in the order they are declared: a new field
     goes at the end, so that the draws of the others stay what they were.
     """
@@ -95,6 +112,14 @@ class OperatorParams:
     stiffening_time: float = 0.3  # s
     contact_stiffening: float = 2.0  # x the impedance where the script expects a push
     cue_yield: float = 0.0  # 1/s
+    pace_reference: float = 0.003  # m
+    pace_min: float = 0.6
+    pace_max: float = 1.2
+    pace_time: float = 0.4  # s
+    contact_feel: float = 0.1  # Nm
+    contact_slowdown: float = 0.6
+    give_up_time: float = 0.6  # s
+    max_attempts: int = 3  # not jittered: a whole number
 
     def impedance(self) -> tuple[tuple[float, float, float, float], tuple[float, float, float]]:
         """The stiffness and damping terms of :func:`teleguide.sim.hand.hand_matrices`."""
@@ -121,6 +146,10 @@ SKILLS: dict[str, OperatorParams] = {
         tremor=0.0015,
         grasp_timing_std=0.12,
         correction_rate=1.2,
+        pace_min=0.5,
+        pace_max=1.1,
+        contact_feel=0.15,
+        give_up_time=0.8,
     ),
     "novice": OperatorParams(
         skill="novice",
@@ -138,6 +167,11 @@ SKILLS: dict[str, OperatorParams] = {
         tremor=0.0025,
         grasp_timing_std=0.25,
         correction_rate=0.6,
+        pace_min=0.4,
+        pace_max=1.0,
+        contact_feel=0.22,
+        give_up_time=1.0,
+        max_attempts=2,
     ),
 }
 
@@ -155,7 +189,7 @@ def sample_operator(skill: str, seed: int, spread: float = 0.2) -> OperatorParam
     jitter: dict[str, Any] = {
         name: float(getattr(base, name) * rng.uniform(1 - spread, 1 + spread))
         for name in OperatorParams.__dataclass_fields__
-        if name != "skill"
+        if isinstance(getattr(base, name), float)
     }
     return replace(base, **jitter)
 
@@ -181,6 +215,27 @@ class Waypoint:
     # The hand expects to push here (holding a box down, carrying a lid, pulling a cap):
     # resistance stops it pressing on but does not make it back away.
     expect_contact: bool = False
+    # What the operator does when it sees this step missed in a way it can undo.
+    retry: Retry | None = None
+
+
+@dataclass(frozen=True)
+class Retry:
+    """A recoverable miss at the end of a waypoint, and how the operator undoes it.
+
+    ``missed`` reads the perceived scene from the hand's arrival at the waypoint on
+    (through its dwell), or once resistance has blocked it for ``give_up_time``: True
+    means the step visibly did not happen (a peg still on the rim, a cup set down beside
+    the target). The operator then moves to ``back_off``, looks afresh (a new misjudgement of where things are, drawn as the
+    first was) and starts again from waypoint ``resume``, up to ``max_attempts``
+    attempts. What cannot be undone (a tipped cup, a dropped pen) is the task's
+    irreversible failure and ends the episode at once, whatever the operator intends.
+    """
+
+    missed: Callable[[dict[str, np.ndarray]], bool]
+    back_off: Waypoint
+    resume: int
+    cause: str  # the episode's failure cause when attempts run out
 
 
 def min_jerk(s: float) -> float:
@@ -211,8 +266,7 @@ class ArmOperator:
         self.side = side
         self.progress = progress if progress is not None else {}
         self.progress[side] = -1
-        self.bias = rng.normal(0, params.bias_std, 3)
-        self.bias[0] += rng.normal(0, params.depth_bias_std)  # depth is along x here
+        self.bias = self._draw_bias()
         # Tremor: a few sinusoids in 8-12 Hz with random phases, summed per joint.
         self._tremor_f = rng.uniform(8, 12, size=(3, N_JOINTS))
         self._tremor_phase = rng.uniform(0, 2 * np.pi, size=(3, N_JOINTS))
@@ -235,6 +289,28 @@ class ArmOperator:
         self.travel = np.zeros(N_JOINTS)
         self._t_last = 0.0
         self._next_look = 0.0
+        p = params
+        self.careful = CarefulPace(
+            p.pace_reference,
+            (p.pace_min, p.pace_max),
+            p.pace_time,
+            p.contact_feel,
+            p.contact_slowdown,
+        )
+        self._tcp = f"{side}_tcp"
+        self._fed = -1.0  # time of the last look fed to ``careful``
+        self.retries = 0  # recoverable misses undone and tried again
+        self.gave_up_at: float | None = None  # s, when attempts ran out
+        self.gave_up_cause = ""  # and at what
+        self._detour: Waypoint | None = None  # the back-off after a miss, while it runs
+        self._resume = 0
+        self._blocked = 0.0  # s the hand has been stopped by resistance
+
+    def _draw_bias(self) -> np.ndarray:
+        """A misjudgement of where things are, per axis (one per look afresh)."""
+        bias = self.rng.normal(0, self.p.bias_std, 3)
+        bias[0] += self.rng.normal(0, self.p.depth_bias_std)  # depth is along x here
+        return bias
 
     def observe(self, t: float, objects: dict[str, np.ndarray]) -> None:
         """What the eyes report now (world positions); it reaches the hand
@@ -244,14 +320,24 @@ class ArmOperator:
         noisy += self.bias
         # One draw for all objects: the same numbers, in the same order, as one per object.
         noisy += self.rng.normal(0, self.p.noise_std, noisy.shape)
-        self._seen.append((t, dict(zip(names, noisy, strict=True))))
+        seen = dict(zip(names, noisy, strict=True))
+        error = None
+        if self.q_int is not None and self._tcp in seen:
+            # Where it meant its tool to be when the image was taken, in its own view.
+            meant = self.kin.fk(self.S.to_follower(self.q_int))[0] + self.base_pos + self.bias
+            error = seen[self._tcp] - meant
+        self._seen.append((t, seen, error))
 
     def _perceived(self, t: float) -> dict[str, np.ndarray] | None:
         while len(self._seen) > 1 and self._seen[1][0] <= t - self.p.reaction_delay:
             self._seen.popleft()
         if not self._seen or self._seen[0][0] > t - self.p.reaction_delay:
             return None
-        return self._seen[0][1]
+        t_image, seen, error = self._seen[0]
+        if error is not None and t_image > self._fed:
+            self.careful.see(t_image, error)
+            self._fed = t_image
+        return seen
 
     def _rot(self, wp: Waypoint) -> np.ndarray:
         return self.tool_rot if wp.rot is None else wp.rot
@@ -291,24 +377,35 @@ class ArmOperator:
         return np.array(path), distance
 
     @property
+    def waypoint(self) -> Waypoint:
+        """The waypoint the hand is on: the script's, or a back-off after a miss."""
+        return self._detour if self._detour is not None else self.script[self.index]
+
+    @property
     def expects_contact(self) -> bool:
         """Whether the current segment is one where the hand expects to push."""
-        return self.index >= 0 and self.script[self.index].expect_contact
+        return self.index >= 0 and self.waypoint.expect_contact
 
     def _can_start(self, index: int) -> bool:
         after = self.script[index].after
         return after is None or self.progress.get(after[0], -1) >= after[1]
 
     def _start_segment(self, t: float, seen: dict[str, np.ndarray]) -> None:
-        if self.index >= 0:
-            self.progress[self.side] = self.index
+        if self._detour is not None:  # backed off after a miss: start again from there
+            self._detour = None
+            self.index = self._resume - 1
+        elif self.index >= 0:  # the other hand may be waiting on this one
+            self.progress[self.side] = max(self.progress[self.side], self.index)
         if self.index + 1 >= len(self.script):
             self.done = True  # hold the last intention
             return
         if not self._can_start(self.index + 1):
             return
         self.index += 1
-        wp = self.script[self.index]
+        self._begin(t, self.script[self.index], seen)
+
+    def _begin(self, t: float, wp: Waypoint, seen: dict[str, np.ndarray]) -> None:
+        """Plan the segment to ``wp`` from where the hand means to be now."""
         if self.q_int is None:
             raise RuntimeError("ArmOperator.start must take hold of the leader before update")
         self._path, distance = self._plan(wp, seen, self.q_int.copy())
@@ -318,6 +415,24 @@ class ArmOperator:
         self._tau = 0.0
         self._seg_T = max(distance / (self.p.speed * wp.speed_scale), 0.3)
         self._next_look = t + self.p.look_period
+        self._blocked = 0.0
+        self.careful.begin_segment()
+
+    def _missed(self, t: float, wp: Waypoint, seen: dict[str, np.ndarray]) -> bool:
+        """Whether the step that just ended (or stalled) visibly missed; if it did, back
+        off to try again with a fresh look, or give up when attempts have run out."""
+        if wp.retry is None or self._detour is not None or not wp.retry.missed(seen):
+            return False
+        if 1 + self.retries >= self.p.max_attempts:
+            self.gave_up_at, self.gave_up_cause = t, wp.retry.cause
+            self.done = True  # holds where it is; the episode ends on it
+            return True
+        self.retries += 1
+        self._resume = wp.retry.resume
+        self.bias = self._draw_bias()  # reaches the hand with the next looks
+        self._detour = wp.retry.back_off
+        self._begin(t, wp.retry.back_off, seen)
+        return True
 
     def update(self, t: float, felt: float = 0.0, held: np.ndarray | None = None) -> np.ndarray:
         """Advance the intention to time ``t`` given the resistance the hand feels (Nm
@@ -340,8 +455,13 @@ class ArmOperator:
             if self.index < 0:
                 self._start_segment(t, seen)
             else:
-                wp = self.script[self.index]
-                if self._tau >= self._seg_T + wp.dwell:
+                wp = self.waypoint
+                ended = self._tau >= self._seg_T + wp.dwell
+                # Judged on arrival, or once resistance has held the hand long enough.
+                judged = self._tau >= self._seg_T or self._blocked >= self.p.give_up_time
+                if wp.retry is not None and judged and self._missed(t, wp, seen):
+                    pass  # backing off, or given up
+                elif ended:
                     self._start_segment(t, seen)
                 elif wp.track and t >= self._next_look:
                     # Slow visual correction of the goal while moving and holding.
@@ -351,12 +471,17 @@ class ArmOperator:
                     self._goal_shift += blend * (fresh - goal)
                     self._next_look = t + self.p.look_period
         if self._seg_goal_q is not None and self.index >= 0:
+            wp = self.waypoint
             thr = self.p.yield_threshold
-            if self.script[self.index].expect_contact:
+            if wp.expect_contact:
                 thr *= 2.0
             pace = min(max(1.0 - (felt - thr) / thr, -self.p.back_off), 1.0)
-            if self.script[self.index].expect_contact:
+            if wp.expect_contact:
                 pace = max(pace, 0.0)
+            # Blocked while resistance holds it (backing and pressing again counts).
+            self._blocked = self._blocked + dt if pace < 0.25 else max(self._blocked - dt, 0.0)
+            if wp.speed_scale < 1.0:  # careful: as fast as it sees it can be accurate
+                pace *= self.careful.step(dt, felt)
             self._tau = max(self._tau + dt * pace, 0.0)
             s = min_jerk(self._tau / self._seg_T)
             u = s * (len(self._path) - 1)
@@ -369,7 +494,7 @@ class ArmOperator:
             if norm > 1e-9:
                 self.travel = tangent / norm
             if self._tau >= self._seg_T + self._grip_shift[self.index]:
-                self.grip = self.script[self.index].grip
+                self.grip = wp.grip
         phase = self._tremor_w * t
         phase += self._tremor_phase
         tremor = np.sin(phase, out=phase).sum(0)

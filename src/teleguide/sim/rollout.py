@@ -92,6 +92,7 @@ class EpisodeRun:
         guidance: GuidanceConfig,
         exploration: ExplorationConfig,
         cue_yield: float = 0.0,
+        time_limit: float | None = None,
     ) -> None:
         self.task, self.spec, self.seed, self.exploration = task, spec, seed, exploration
         platform = self.platform = _platform(task, scene)
@@ -133,7 +134,7 @@ class EpisodeRun:
                 else None
             ),
         )
-        self.monitor = Monitor(task, platform.model, scene, limits)
+        self.monitor = Monitor(task, platform.model, scene, limits, time_limit)
         self.observe_every = max(1, round(OBSERVE_PERIOD / platform.dt))
         self.ticks = 0
         self.effort = 0.0  # sum over servo ticks of |tau_hand|^2, both hands
@@ -193,7 +194,13 @@ class EpisodeRun:
             )
             for key, value in zip(ASSIST_FEATURES, values, strict=True):
                 self.assist_log[key].append(np.array(value, dtype=float))
-        return self.monitor.check(frame.t, platform.data) is not None
+        if self.monitor.check(frame.t, platform.data) is not None:
+            return True
+        for arm in self.hands.arms:
+            if arm.gave_up_at is not None:
+                self.monitor.give_up(frame.t, arm.gave_up_cause)
+                return True
+        return False
 
     def run(self) -> Episode:
         """Run to success, failure or time-out (once: the platform is the episode's)."""
@@ -202,7 +209,7 @@ class EpisodeRun:
         session = self.session
         session.servo_hooks.append(self.servo_hook)
         session.policy_hooks.append(self.policy_hook)
-        session.run(self.task.time_limit + 0.5)
+        session.run(self.monitor.time_limit + 0.5)
         timeout = Outcome(success=False, cause="timeout", time=session.t, event_time=session.t)
         outcome = self.monitor.outcome or timeout
         frames = _stack(session, self.features)
@@ -219,6 +226,7 @@ class EpisodeRun:
             frames=frames,
             operator_effort=self.effort * self.platform.dt if self.spec.has_leader else None,
             exploration=self.exploration,
+            attempts=1 + sum(arm.retries for arm in self.hands.arms),
         )
 
 
@@ -234,13 +242,15 @@ def run_episode(
     guidance: GuidanceConfig = GuidanceConfig(),
     exploration: ExplorationConfig = ExplorationConfig(),
     cue_yield: float = 0.0,
+    time_limit: float | None = None,
 ) -> Episode:
     """Run one episode to success, failure or time-out; assisted methods use ``model``, a
     checkpoint directory or a loaded model (no model: they render no guidance). An
     ``exploration`` with ``std > 0`` adds exploration torque on the leaders (for data
     collection; the methods under evaluation run without it). ``cue_yield`` > 0 gives
     every operator that share per second of yielding to a felt cue (a population for a
-    sensitivity study; 0, the presets' value, leaves them as drawn)."""
+    sensitivity study; 0, the presets' value, leaves them as drawn). ``time_limit`` (s)
+    replaces the task's 30 s (the data episodes') for an evaluation protocol."""
     spec = get_method(method)
     if exploration.std > 0 and not spec.has_leader:
         raise ConfigError(f"{method!r} has no leader arm to perturb")
@@ -258,6 +268,7 @@ def run_episode(
         guidance=guidance,
         exploration=exploration,
         cue_yield=cue_yield,
+        time_limit=time_limit,
     )
     return run.run()
 

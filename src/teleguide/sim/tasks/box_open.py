@@ -42,7 +42,14 @@ def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
 
 
 class BoxOpen(Task):
-    """Steady a box with one arm, open its hinged lid with the other."""
+    """Steady a box with one arm, open its hinged lid with the other.
+
+    Irreversible: the box tipped or pushed more than 4 cm from where it stood (it is the
+    steadying hand's whole job), the lid fallen back shut after being lifted, an e-stop.
+    Nothing is retried here: a person could pinch the fin again after the lid falls
+    back, but the script has no re-grasp of a moving lid yet, and it is the rarest
+    cause (one novice failure in 40 under ``factr``).
+    """
 
     name = "box_open"
     description = "left steadies a box by its ledge, right lifts the hinged lid past 120 deg"

@@ -11,7 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from teleguide.sim.operator import Waypoint
+from teleguide.sim.operator import Retry, Waypoint
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks.base import (
     DOWN_Y,
@@ -33,8 +33,18 @@ SIDE_Y = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 PLACE_TOL = 0.015  # m from the target centre: a coaster, not the table
 
 
+def _beside_target(seen: dict[str, np.ndarray]) -> bool:
+    """The cup, still in hand, visibly set down beside the target rather than on it."""
+    return bool(np.linalg.norm(seen["cup_bottom"][:2] - seen["target"][:2]) > 0.8 * PLACE_TOL)
+
+
 class CupHandover(Task):
-    """Pick, hand over between arms, place on a target."""
+    """Pick, hand over between arms, place on a target.
+
+    Recoverable: the cup set down beside the target while the right hand still holds it
+    (lifted and placed again). Irreversible: the cup tipped, dropped, or let go of off
+    the target; an e-stop.
+    """
 
     name = "cup_handover"
     description = "left picks a cup, hands it to right, right places it on the target"
@@ -120,6 +130,14 @@ class CupHandover(Task):
                 rot=SIDE_Y,
                 speed_scale=0.4,
                 dwell=0.2,
+                retry=Retry(
+                    missed=_beside_target,
+                    back_off=Waypoint(
+                        lambda s: s["right_tcp"] + 0.04 * up, 1.0, rot=SIDE_Y, track=False
+                    ),
+                    resume=3,  # over the target again, re-aimed, and down
+                    cause="cup_off_target",
+                ),
             ),
             Waypoint(lambda s: s["right_tcp"], 0.0, rot=SIDE_Y, track=False, dwell=0.4),
             Waypoint(lambda s: s["right_tcp"] + 2 * back / 3, 0.0, rot=SIDE_Y, track=False),
@@ -128,7 +146,8 @@ class CupHandover(Task):
 
     def evaluate(self, model, data) -> TaskState:
         """Success: upright on the target, let go of. Failures: tipped, dropped (it fell
-        free from a hand), set down off the target."""
+        free from a hand), let go of off the target (set down off it but still held, it
+        can be lifted and placed again)."""
         cup = model.body("cup").id
         z = data.xpos[cup][2]
         if z > self._rest_z + 0.04:
@@ -141,7 +160,7 @@ class CupHandover(Task):
         resting = abs(z - self._rest_z) < 0.01
         target = data.site("target").xpos
         on_target = np.linalg.norm(data.xpos[cup][:2] - target[:2]) < PLACE_TOL
-        if self._lifted and resting and not on_target:
+        if self._lifted and resting and not on_target and not held:
             return TaskState(False, "cup_dropped" if self._fell else "cup_off_target")
         upright = tilt(data, cup) < 0.2
         return TaskState(

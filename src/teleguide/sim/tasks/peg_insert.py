@@ -11,7 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from teleguide.sim.operator import Waypoint
+from teleguide.sim.operator import Retry, Waypoint
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks.base import (
     DOWN_X,
@@ -89,8 +89,19 @@ def _wall(body, index: int, yaw: float, half_length: float, rgba) -> None:
     )
 
 
+def _not_in(seen: dict[str, np.ndarray]) -> bool:
+    """The peg visibly still at the mouth of the hole, not in it: it stopped on the rim."""
+    return bool(seen["hole_top"][2] - seen["peg_bottom"][2] < CHAMFER)
+
+
 class PegInsert(Task):
-    """Bimanual peg-in-hole with small clearance."""
+    """Bimanual peg-in-hole with small clearance.
+
+    Recoverable: a peg that stops on the rim or the chamfer (the operator lifts it,
+    re-aims and goes down again). Irreversible: a part dropped, the peg knocked over or
+    twisted in the fingers, the socket tipped, the peg wedged cocked in the mouth (it
+    cannot be lifted straight out), an e-stop.
+    """
 
     name = "peg_insert"
     description = "left holds a socket by its handle, right inserts a peg (2 mm clearance)"
@@ -198,6 +209,14 @@ class PegInsert(Task):
                 rot=DOWN_X,
                 speed_scale=0.25,
                 dwell=1.0,
+                retry=Retry(
+                    missed=_not_in,
+                    back_off=Waypoint(
+                        lambda s: s["right_tcp"] + 0.03 * up, 1.0, rot=DOWN_X, track=False
+                    ),
+                    resume=4,  # hover over the hole again, re-aimed, and go down
+                    cause="peg_on_rim",
+                ),
             ),
         ]
         return {"left": left, "right": right}
@@ -224,7 +243,11 @@ class PegInsert(Task):
         peg_axis = data.xmat[peg].reshape(3, 3)[:, 2]
         socket_axis = data.xmat[socket].reshape(3, 3)[:, 2]
         cocked = np.arccos(np.clip(peg_axis @ socket_axis, -1, 1)) > 0.2
-        if cocked and -0.01 < depth < DEPTH_OK and np.linalg.norm(bottom[:2] - hole[:2]) < 0.03:
-            return TaskState(False, "peg_jammed")  # wedged in the mouth of the hole
+        # Wedged: cocked with its tip inside the bore, past the chamfer (two-point contact
+        # in the hole, Whitney 1982). Cocked on the rim or the chamfer it is not wedged: it
+        # can be lifted off and tried again.
+        inside = CHAMFER < depth < DEPTH_OK
+        if cocked and inside and np.linalg.norm(bottom[:2] - hole[:2]) < 0.03:
+            return TaskState(False, "peg_jammed")
         centred = np.linalg.norm(bottom[:2] - hole[:2]) < HOLE_HALF
         return TaskState(bool(depth > DEPTH_OK and centred), None)

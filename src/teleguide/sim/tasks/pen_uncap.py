@@ -12,7 +12,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from teleguide.sim.operator import Waypoint
+from teleguide.sim.operator import Retry, Waypoint
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks.base import (
     DOWN_Y,
@@ -38,8 +38,22 @@ SIDE_MINUS_Y = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 TARGET_TOL = 0.06
 
 
+# Seen distance from the pen grip to the cap's top with the cap fully on.
+_CAP_TOP_ON = BODY_LEN - 0.075 + CAP_LEN
+
+
+def _still_capped(seen: dict[str, np.ndarray]) -> bool:
+    """The cap visibly not pulled off yet (its grip slipped, or the pull stopped short)."""
+    return bool(np.linalg.norm(seen["cap_top"] - seen["pen_grip"]) - _CAP_TOP_ON < CAP_OFF)
+
+
 class PenUncap(Task):
-    """Lift, uncap, set down: a pen held by one hand and pulled by the other."""
+    """Lift, uncap, set down: a pen held by one hand and pulled by the other.
+
+    Recoverable: a cap pull that slips or stops short (the right hand lets go, grasps
+    the cap again and pulls again). Irreversible: the pen dropped, or set down still
+    capped, the pen twisted out of line in the left hand, the holder tipped; an e-stop.
+    """
 
     name = "pen_uncap"
     description = "left lifts a pen from its holder, right pulls the cap off, pen set on target"
@@ -163,6 +177,14 @@ class PenUncap(Task):
                 speed_scale=0.4,
                 track=False,
                 expect_contact=True,
+                retry=Retry(
+                    missed=_still_capped,
+                    back_off=Waypoint(  # let go of the cap and rise clear of it
+                        lambda s: s["right_tcp"] + 0.03 * up, 0.0, rot=DOWN_Y, track=False
+                    ),
+                    resume=0,  # over the cap again, grasp, pull
+                    cause="cap_not_removed",
+                ),
             ),
             Waypoint(lambda s: s["right_tcp"], 0.0, rot=DOWN_Y, track=False, dwell=0.2),
             Waypoint(lambda s: s["right_tcp"] + 0.08 * up, 0.0, rot=DOWN_Y, track=False),
