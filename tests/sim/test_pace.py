@@ -144,15 +144,15 @@ def _run_on(task: str, method: str = "factr") -> EpisodeRun:
     )
 
 
-def test_a_peg_stopped_on_the_rim_is_lifted_and_tried_again():
+def test_a_peg_stopped_on_the_rim_is_retried_and_can_then_succeed():
     run = _run_on("peg_insert")
     # A misjudgement of 9 mm along the line of sight lands the peg on the rim, beyond the
-    # 2 mm clearance and 4 mm chamfer: not a failure, but a miss the operator sees.
+    # 2 mm clearance and 4 mm chamfer: not a failure, but a miss the operator sees. The
+    # fresh looks after it are drawn as usual.
     run.hands.arms[1].bias = np.array([0.009, 0.0, 0.0])
     episode = run.run()
     assert episode.attempts >= 2
-    first_contact = 9.0  # s, when this peg reaches the rim (and where it failed before)
-    assert episode.outcome.time > first_contact + 1.0
+    assert episode.outcome.success, episode.outcome
 
 
 def test_a_cup_set_down_beside_the_target_is_placed_again_and_succeeds():

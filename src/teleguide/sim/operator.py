@@ -217,6 +217,10 @@ class Waypoint:
     expect_contact: bool = False
     # What the operator does when it sees this step missed in a way it can undo.
     retry: Retry | None = None
+    # The turn (a world rotation vector, rad) that would set what the hand holds level,
+    # as seen: while it tracks, the hand turns its wrist to take it out, as a person
+    # holding a socket does when a push has tilted it in the fingers.
+    level: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None
 
 
 @dataclass(frozen=True)
@@ -226,10 +230,11 @@ class Retry:
     ``missed`` reads the perceived scene from the hand's arrival at the waypoint on
     (through its dwell), or once resistance has blocked it for ``give_up_time``: True
     means the step visibly did not happen (a peg still on the rim, a cup set down beside
-    the target). The operator then moves to ``back_off``, looks afresh (a new misjudgement of where things are, drawn as the
-    first was) and starts again from waypoint ``resume``, up to ``max_attempts``
-    attempts. What cannot be undone (a tipped cup, a dropped pen) is the task's
-    irreversible failure and ends the episode at once, whatever the operator intends.
+    the target). The operator then moves to ``back_off``, looks afresh (a new
+    misjudgement of where things are, drawn as the first was) and starts again from
+    waypoint ``resume``, up to ``max_attempts`` attempts. What cannot be undone (a
+    tipped cup, a dropped pen) is the task's irreversible failure and ends the episode
+    at once, whatever the operator intends.
     """
 
     missed: Callable[[dict[str, np.ndarray]], bool]
@@ -305,6 +310,7 @@ class ArmOperator:
         self._detour: Waypoint | None = None  # the back-off after a miss, while it runs
         self._resume = 0
         self._blocked = 0.0  # s the hand has been stopped by resistance
+        self._turn = np.zeros(3)
 
     def _draw_bias(self) -> np.ndarray:
         """A misjudgement of where things are, per axis (one per look afresh)."""
@@ -340,7 +346,13 @@ class ArmOperator:
         return seen
 
     def _rot(self, wp: Waypoint) -> np.ndarray:
-        return self.tool_rot if wp.rot is None else wp.rot
+        rot = self.tool_rot if wp.rot is None else wp.rot
+        if wp.level is None or not self._turn.any():
+            return rot
+        quat, turned = np.array([1.0, 0, 0, 0]), np.zeros(9)
+        mujoco.mju_quatIntegrate(quat, self._turn, 1.0)
+        mujoco.mju_quat2Mat(turned, quat)
+        return turned.reshape(3, 3) @ rot
 
     def _solve(self, wp: Waypoint, seen: dict[str, np.ndarray], q_seed_l: np.ndarray):
         """Leader angles whose follower tool reaches the waypoint."""
@@ -416,6 +428,7 @@ class ArmOperator:
         self._seg_T = max(distance / (self.p.speed * wp.speed_scale), 0.3)
         self._next_look = t + self.p.look_period
         self._blocked = 0.0
+        self._turn = np.zeros(3)  # wrist turn taken up while levelling (``level``)
         self.careful.begin_segment()
 
     def _missed(self, t: float, wp: Waypoint, seen: dict[str, np.ndarray]) -> bool:
@@ -466,8 +479,10 @@ class ArmOperator:
                 elif wp.track and t >= self._next_look:
                     # Slow visual correction of the goal while moving and holding.
                     goal = self._path[-1] + self._goal_shift
-                    fresh = self._solve(wp, seen, goal)
                     blend = 1.0 - np.exp(-self.p.correction_rate * self.p.look_period)
+                    if wp.level is not None:  # turn the wrist by what it sees is off
+                        self._turn += blend * wp.level(seen)
+                    fresh = self._solve(wp, seen, goal)
                     self._goal_shift += blend * (fresh - goal)
                     self._next_look = t + self.p.look_period
         if self._seg_goal_q is not None and self.index >= 0:

@@ -89,6 +89,27 @@ def _wall(body, index: int, yaw: float, half_length: float, rgba) -> None:
     )
 
 
+# Where the left hand grips the handle, seen from the hole's top with the socket level:
+# this far out horizontally, this far down.
+_GRIP_OUT = HOLE_HALF + WALL + HANDLE_LEN / 2 + 0.03
+_GRIP_DOWN = 0.012
+_LEVEL = float(np.arctan2(_GRIP_DOWN, _GRIP_OUT))
+
+
+def _socket_level(seen: dict[str, np.ndarray]) -> np.ndarray:
+    """The turn (world rotation vector) that would set the socket level again, from where
+    the hole's top is seen against the handle: a push on the rim tilts the socket in the
+    fingers about the horizontal axis across the handle."""
+    d = seen["hole_top"] - seen["handle"]
+    out = float(np.hypot(d[0], d[1]))
+    if out < 1e-6:
+        return np.zeros(3)
+    along = np.array([d[0] / out, d[1] / out, 0.0])  # from the grip towards the hole
+    axis = np.cross(along, [0.0, 0.0, 1.0])  # turning +angle about it raises the hole
+    tilt = float(np.arctan2(d[2], out)) - _LEVEL
+    return -tilt * axis
+
+
 def _not_in(seen: dict[str, np.ndarray]) -> bool:
     """The peg visibly still at the mouth of the hole, not in it: it stopped on the rim."""
     return bool(seen["hole_top"][2] - seen["peg_bottom"][2] < CHAMFER)
@@ -184,6 +205,8 @@ class PegInsert(Task):
             Waypoint(lambda s: s["handle"] + 0.012 * up, 1.0, rot=DOWN_X, speed_scale=0.5),
             Waypoint(lambda s: s["left_tcp"] + 0.06 * up, 1.0, rot=DOWN_X, track=False),
             Waypoint(handle_to_hold, 1.0, rot=DOWN_X, dwell=0.5),
+            # Keep it there, and level, until the peg is in (the episode ends first).
+            Waypoint(handle_to_hold, 1.0, rot=DOWN_X, dwell=120.0, level=_socket_level),
         ]
 
         right = [
