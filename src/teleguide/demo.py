@@ -18,6 +18,7 @@ from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import PlatformConfig, SimLeaderPair, SimPlatform, make_sim_session
 from teleguide.sim.scene import LEFT_BIT, RIGHT_BIT, WORLD_BIT, SceneConfig, build_follower_scene
+from teleguide.sim.script import min_jerk
 
 BLOCK_HEIGHT = 0.12  # m above the table
 
@@ -33,12 +34,6 @@ def add_block(spec: mujoco.MjSpec, config: SceneConfig) -> None:
         contype=WORLD_BIT,
         conaffinity=WORLD_BIT | LEFT_BIT | RIGHT_BIT,
     )
-
-
-def min_jerk(s: float) -> float:
-    """Minimum-jerk time scaling on [0, 1]."""
-    s = min(max(s, 0.0), 1.0)
-    return s**3 * (10 - 15 * s + 6 * s**2)
 
 
 @dataclass

@@ -13,7 +13,8 @@ from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import SimPlatform, make_sim_session
 from teleguide.sim.hand import HandImpedance, Hands, Stiffening, hand_matrices
-from teleguide.sim.operator import SKILLS, ArmOperator, Waypoint
+from teleguide.sim.operator import SKILLS, ArmOperator
+from teleguide.sim.script import Waypoint
 
 EXPERT = SKILLS["expert"]
 

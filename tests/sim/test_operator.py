@@ -7,7 +7,8 @@ from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import make_sim_session
 from teleguide.sim.hand import HandImpedance, Hands
-from teleguide.sim.operator import SKILLS, ArmOperator, Waypoint, sample_operator
+from teleguide.sim.operator import SKILLS, ArmOperator, sample_operator
+from teleguide.sim.script import Waypoint
 
 BASE = np.array([0.0, 0.35, 0.75])  # the left arm's mount in the world
 OBJECT = BASE + np.array([0.45, 0.05, 0.05])  # a point in the world, not a body

@@ -18,10 +18,11 @@ from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import make_sim_session
 from teleguide.sim.hand import HandImpedance, Hands
 from teleguide.sim.monitor import SafetyLimits
-from teleguide.sim.operator import SKILLS, ArmOperator, Retry, Waypoint
+from teleguide.sim.operator import SKILLS, ArmOperator
 from teleguide.sim.pace import CarefulPace
 from teleguide.sim.rollout import EpisodeRun
 from teleguide.sim.scene import SceneConfig
+from teleguide.sim.script import Retry, Waypoint
 from teleguide.sim.tasks import get_task
 from teleguide.teleop.intent import VRConfig
 from teleguide.teleop.methods import ExplorationConfig

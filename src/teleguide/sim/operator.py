@@ -7,15 +7,18 @@ the hand, and move it where a person's would give. The intended angles ``q_int``
 a script of tool waypoints relative to *perceived* object positions (per-episode bias,
 per-step noise, reaction delay), timed by minimum jerk at the operator's speed, solved
 by damped-least-squares IK on the follower and mapped through ``S^-1``. A tremor in the
-8-12 Hz band rides on top. The operator sees only what a person would: leader state and
-delayed, noisy object poses; nothing here knows which teleoperation method runs.
+8-12 Hz band rides on top. In careful segments it goes as fast as it sees it can be
+accurate (:mod:`teleguide.sim.pace`), and slows into a contact it feels; a step it sees
+it missed in a way it can undo (:class:`teleguide.sim.script.Retry`) it backs off from
+and tries again, up to its skill's number of attempts. The operator sees only what a
+person would: leader state and delayed, noisy object poses and its own tool; nothing
+here knows which teleoperation method runs.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -27,6 +30,7 @@ from teleguide.errors import check_name
 from teleguide.robot.coupling import JointCoupling
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.pace import CarefulPace
+from teleguide.sim.script import Waypoint, min_jerk
 
 
 @dataclass(frozen=True)
@@ -192,61 +196,6 @@ def sample_operator(skill: str, seed: int, spread: float = 0.2) -> OperatorParam
         if isinstance(getattr(base, name), float)
     }
     return replace(base, **jitter)
-
-
-@dataclass(frozen=True)
-class Waypoint:
-    """A tool target computed from perceived objects, and the trigger state on arrival.
-
-    ``target`` maps the perceived scene (name -> world position) to a world tool
-    position. ``after`` holds the segment until the other hand has completed its
-    waypoint of that index (two hands coordinate by watching each other).
-    """
-
-    target: Callable[[dict[str, np.ndarray]], np.ndarray]
-    grip: float  # trigger closure to hold from arrival on (0 released, 1 squeezed)
-    dwell: float = 0.3  # s to stay before moving on
-    rot: np.ndarray | None = None  # tool rotation in the arm's base frame; None: default
-    after: tuple[str, int] | None = None
-    speed_scale: float = 1.0  # < 1 for careful segments (insertions, placing)
-    # Re-aim at the target while moving. Off for moves relative to the hand's own
-    # position (lift by 10 cm), which would otherwise run away.
-    track: bool = True
-    # The hand expects to push here (holding a box down, carrying a lid, pulling a cap):
-    # resistance stops it pressing on but does not make it back away.
-    expect_contact: bool = False
-    # What the operator does when it sees this step missed in a way it can undo.
-    retry: Retry | None = None
-    # The turn (a world rotation vector, rad) that would set what the hand holds level,
-    # as seen: while it tracks, the hand turns its wrist to take it out, as a person
-    # holding a socket does when a push has tilted it in the fingers.
-    level: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None
-
-
-@dataclass(frozen=True)
-class Retry:
-    """A recoverable miss at the end of a waypoint, and how the operator undoes it.
-
-    ``missed`` reads the perceived scene from the hand's arrival at the waypoint on
-    (through its dwell), or once resistance has blocked it for ``give_up_time``: True
-    means the step visibly did not happen (a peg still on the rim, a cup set down beside
-    the target). The operator then moves to ``back_off``, looks afresh (a new
-    misjudgement of where things are, drawn as the first was) and starts again from
-    waypoint ``resume``, up to ``max_attempts`` attempts. What cannot be undone (a
-    tipped cup, a dropped pen) is the task's irreversible failure and ends the episode
-    at once, whatever the operator intends.
-    """
-
-    missed: Callable[[dict[str, np.ndarray]], bool]
-    back_off: Waypoint
-    resume: int
-    cause: str  # the episode's failure cause when attempts run out
-
-
-def min_jerk(s: float) -> float:
-    """Minimum-jerk time scaling on [0, 1]."""
-    s = min(max(s, 0.0), 1.0)
-    return s**3 * (10 - 15 * s + 6 * s**2)
 
 
 class ArmOperator:

@@ -13,8 +13,8 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
-from teleguide.sim.operator import Waypoint
 from teleguide.sim.scene import LEFT_BIT, RIGHT_BIT, WORLD_BIT, SceneConfig
+from teleguide.sim.script import Waypoint
 
 OBJECT_CONTYPE = WORLD_BIT
 OBJECT_CONAFFINITY = WORLD_BIT | LEFT_BIT | RIGHT_BIT

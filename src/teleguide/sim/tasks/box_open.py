@@ -13,8 +13,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from teleguide.sim.operator import Waypoint
 from teleguide.sim.scene import SceneConfig
+from teleguide.sim.script import Waypoint
 from teleguide.sim.tasks.base import (
     DOWN_X,
     Task,

@@ -11,8 +11,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from teleguide.sim.operator import Retry, Waypoint
 from teleguide.sim.scene import SceneConfig
+from teleguide.sim.script import Retry, Waypoint
 from teleguide.sim.tasks.base import (
     DOWN_Y,
     OBJECT_CONAFFINITY,
