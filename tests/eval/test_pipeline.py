@@ -50,9 +50,11 @@ def test_every_output_exists_and_parses(demo):
                 "frac_g_above_0_5",
                 "mean_abs_a_minus_a_tele",
                 "operator_effort",
+                "attempts_mean",
             ):
                 assert key in entry, key
             assert entry["trials"] == 2
+            assert entry["attempts_mean"] >= 1.0
     assert len(results["trials"]) == len(TASKS) * len(COMPARED) * 2
     table = (ev / "table.md").read_text().splitlines()
     assert [row.split("|")[1].strip() for row in table[2:]] == list(COMPARED)
@@ -111,6 +113,14 @@ def test_assisted_methods_need_models(tmp_path):
     assert not (tmp_path / "ev").exists()  # refused before anything was written
     with pytest.raises(UnknownNameError, match="unknown task 'laundry'; expected one of"):
         EvalConfig(tasks=("laundry",), methods=("factr",))
+    with pytest.raises(ConfigError, match="time_limit must be finite and > 0"):
+        EvalConfig(tasks=TASKS, methods=("factr",), time_limit=0.0)
+
+
+def test_trials_run_to_the_protocols_time_limit(demo):
+    _, data = demo
+    assert {r["time_limit"] for r in data["trials"]} == {EvalConfig().time_limit}
+    assert all(r["time_s"] <= EvalConfig().time_limit + 0.5 for r in data["trials"])
 
 
 def _strict_json(text: str):
