@@ -227,7 +227,8 @@ class ArmOperator:
         self._tremor_w = 2 * np.pi * self._tremor_f  # rad/s
         self._tremor_gain = params.tremor / math.sqrt(3)  # three sinusoids, one RMS
         self._grip_shift = rng.normal(0, params.grasp_timing_std, len(script))
-        self._seen: deque[tuple[float, dict[str, np.ndarray]]] = deque()
+        # (time, what it saw, its own tool's seen error or None), oldest first
+        self._seen: deque[tuple[float, dict[str, np.ndarray], np.ndarray | None]] = deque()
         self.index = -1  # current waypoint; -1 before the first
         self.done = False
         self.grip = 0.0
