@@ -13,6 +13,7 @@ import pytest
 import teleguide.sim.operator
 import teleguide.sim.pace
 from teleguide.assist.guidance import GuidanceConfig
+from teleguide.errors import ConfigError
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import make_sim_session
@@ -66,7 +67,7 @@ def test_felt_contact_slows_the_rest_of_the_segment():
     assert touched == pytest.approx(0.6 * free, rel=0.02)
     pace.begin_segment()  # a new segment: contact is noticed afresh
     assert _settle(pace, 0.001) == pytest.approx(free, rel=0.02)
-    with pytest.raises(ValueError, match="0 < min <= max"):
+    with pytest.raises(ConfigError, match="0 < min <= max"):
         _pace(bounds=(1.2, 0.5))
 
 

@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from teleguide.errors import ConfigError
+
 
 class CarefulPace:
     """The speed factor of careful segments (1 = the script's speed), updated each look.
@@ -39,7 +41,7 @@ class CarefulPace:
         contact_slowdown: float,
     ) -> None:
         if not (reference > 0 and 0 < bounds[0] <= bounds[1] and time_constant > 0):
-            raise ValueError(
+            raise ConfigError(
                 f"pace needs reference > 0, 0 < min <= max and time_constant > 0; got "
                 f"{reference}, {bounds}, {time_constant}"
             )
