@@ -16,43 +16,25 @@ import argparse
 
 import numpy as np
 
-from teleguide.assist.guidance import GuidanceConfig
-from teleguide.sim.monitor import SafetyLimits
-from teleguide.sim.rollout import EpisodeRun
-from teleguide.sim.scene import SceneConfig
-from teleguide.sim.tasks import get_task
-from teleguide.teleop.intent import VRConfig
-from teleguide.teleop.methods import ExplorationConfig
-from teleguide.teleop.registry import get_method
+from teleguide.sim.rollout import EpisodeRun, run_episode
 
 
 def careful_pace(task: str, method: str, skill: str, seed: int) -> tuple[float, float, str]:
     """Mean perceived uncertainty (mm) and pace factor in careful segments, and how the
     episode ended."""
-    scene = SceneConfig()
-    run = EpisodeRun(
-        get_task(task, scene),
-        get_method(method),
-        skill,
-        seed,
-        scene,
-        SafetyLimits(),
-        VRConfig(),
-        None,
-        GuidanceConfig(),
-        ExplorationConfig(),
-    )
     seen: list[float] = []
     pace: list[float] = []
 
-    def watch(t, leader, follower) -> None:
-        for arm in run.hands.arms:
-            if arm.index >= 0 and not arm.done and arm.waypoint.speed_scale < 1.0:
-                seen.append(1000 * arm.careful.uncertainty)
-                pace.append(arm.careful.factor)
+    def setup(run: EpisodeRun) -> None:
+        def watch(t, leader, follower) -> None:
+            for arm in run.hands.arms:
+                if arm.index >= 0 and not arm.done and arm.waypoint.speed_scale < 1.0:
+                    seen.append(1000 * arm.careful.uncertainty)
+                    pace.append(arm.careful.factor)
 
-    run.session.servo_hooks.append(watch)
-    episode = run.run()
+        run.session.servo_hooks.append(watch)
+
+    episode = run_episode(task, method, skill, seed, setup=setup)
     outcome = f"{episode.outcome.cause} at {episode.outcome.time:.1f} s, {episode.attempts} att."
     return float(np.mean(seen)), float(np.mean(pace)), outcome
 

@@ -33,46 +33,28 @@ OFFSETS = (
 
 def land(offset: tuple[float, float, float]) -> tuple[str, float, int, float, float]:
     """One episode with the right hand's misjudgement set to ``offset``."""
-    from teleguide.assist.guidance import GuidanceConfig
-    from teleguide.sim.monitor import SafetyLimits
-    from teleguide.sim.rollout import EpisodeRun
-    from teleguide.sim.scene import SceneConfig
-    from teleguide.sim.tasks import get_task
+    from teleguide.sim.rollout import EpisodeRun, run_episode
     from teleguide.sim.tasks.base import tilt
-    from teleguide.teleop.intent import VRConfig
-    from teleguide.teleop.methods import ExplorationConfig
-    from teleguide.teleop.registry import get_method
 
-    scene = SceneConfig()
-    run = EpisodeRun(
-        get_task("peg_insert", scene),
-        get_method("factr"),
-        "expert",
-        10_000,
-        scene,
-        SafetyLimits(),
-        VRConfig(),
-        None,
-        GuidanceConfig(),
-        ExplorationConfig(),
-    )
-    right = run.hands.arms[1]
-    right.bias = np.array(offset, dtype=float)
-    socket = run.platform.model.body("socket").id
     worst, backing, again = [0.0], [False], [float("nan")]
 
-    def watch(t, leader, follower) -> None:
-        now = tilt(run.platform.data, socket)
-        worst[0] = max(worst[0], now)
-        detour = getattr(right, "_detour", None) is not None  # backing off after a miss
-        if backing[0] and not detour and np.isnan(again[0]):
-            again[0] = now  # the socket as the second attempt begins
-        backing[0] = backing[0] or detour
+    def setup(run: EpisodeRun) -> None:
+        right = run.hands.arms[1]
+        right.bias = np.array(offset, dtype=float)
+        data, socket = run.platform.data, run.platform.model.body("socket").id
 
-    run.session.servo_hooks.append(watch)
-    episode = run.run()
-    attempts = getattr(episode, "attempts", 1)  # older code has no retries
-    return episode.outcome.cause, episode.outcome.time, attempts, worst[0], again[0]
+        def watch(t, leader, follower) -> None:
+            now = tilt(data, socket)
+            worst[0] = max(worst[0], now)
+            detour = getattr(right, "_detour", None) is not None  # backing off after a miss
+            if backing[0] and not detour and np.isnan(again[0]):
+                again[0] = now  # the socket as the second attempt begins
+            backing[0] = backing[0] or detour
+
+        run.session.servo_hooks.append(watch)
+
+    episode = run_episode("peg_insert", "factr", "expert", 10_000, setup=setup)
+    return episode.outcome.cause, episode.outcome.time, episode.attempts, worst[0], again[0]
 
 
 def main(argv: list[str] | None = None) -> None:

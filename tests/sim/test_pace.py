@@ -3,6 +3,7 @@ undone: more perception noise is slower, a peg on the rim is lifted and tried ag
 an irreversible event still ends the episode at once, and nothing names a method."""
 
 import ast
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -12,22 +13,16 @@ import pytest
 
 import teleguide.sim.operator
 import teleguide.sim.pace
-from teleguide.assist.guidance import GuidanceConfig
 from teleguide.errors import ConfigError
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import make_sim_session
 from teleguide.sim.hand import HandImpedance, Hands
-from teleguide.sim.monitor import SafetyLimits
 from teleguide.sim.operator import SKILLS, ArmOperator
 from teleguide.sim.pace import CarefulPace
-from teleguide.sim.rollout import EpisodeRun
-from teleguide.sim.scene import SceneConfig
+from teleguide.sim.rollout import EpisodeRun, run_episode
 from teleguide.sim.script import Retry, Waypoint
-from teleguide.sim.tasks import get_task
-from teleguide.teleop.intent import VRConfig
-from teleguide.teleop.methods import ExplorationConfig
-from teleguide.teleop.registry import METHODS, get_method
+from teleguide.teleop.registry import METHODS
 
 BASE = np.array([0.0, 0.35, 0.75])  # the left arm's mount in the world
 OBJECT = BASE + np.array([0.45, 0.05, 0.05])
@@ -130,56 +125,48 @@ def test_a_visible_miss_is_retried_then_given_up():
     assert op.retries == 0 and op.gave_up_at is None and 2 in segments
 
 
-def _run_on(task: str, method: str = "factr") -> EpisodeRun:
-    scene = SceneConfig()
-    return EpisodeRun(
-        get_task(task, scene),
-        get_method(method),
-        "expert",
-        10_000,
-        scene,
-        SafetyLimits(),
-        VRConfig(),
-        None,
-        GuidanceConfig(),
-        ExplorationConfig(),
-    )
+def _misjudged(bias) -> Callable[[EpisodeRun], None]:
+    """Set the right hand's per-episode misjudgement (m, world axes) before the run."""
+
+    def setup(run: EpisodeRun) -> None:
+        run.hands.arms[1].bias = np.array(bias, dtype=float)
+
+    return setup
 
 
 def test_a_peg_stopped_on_the_rim_is_retried_and_can_then_succeed():
-    run = _run_on("peg_insert")
     # A misjudgement of 9 mm along the line of sight lands the peg on the rim, beyond the
     # 2 mm clearance and 4 mm chamfer: not a failure, but a miss the operator sees. The
     # fresh looks after it are drawn as usual.
-    run.hands.arms[1].bias = np.array([0.009, 0.0, 0.0])
-    episode = run.run()
+    episode = run_episode("peg_insert", "factr", "expert", 10_000, setup=_misjudged([0.009, 0, 0]))
     assert episode.attempts >= 2
     assert episode.outcome.success, episode.outcome
 
 
 def test_a_cup_set_down_beside_the_target_is_placed_again_and_succeeds():
-    run = _run_on("cup_handover")
     # 16 mm off: beside the 15 mm target, still in hand; the fresh look is drawn as usual.
-    run.hands.arms[1].bias = np.array([0.016, 0.0, 0.0])
-    episode = run.run()
+    episode = run_episode(
+        "cup_handover", "factr", "expert", 10_000, setup=_misjudged([0.016, 0, 0])
+    )
     assert episode.attempts == 2
     assert episode.outcome.success, episode.outcome
 
 
 def test_an_irreversible_event_ends_the_episode_at_once():
-    run = _run_on("peg_insert")
-    model, data = run.platform.model, run.platform.data
-    jnt = model.body("peg").jntadr[0]
-    adr = model.jnt_qposadr[jnt]
     knocked = np.zeros(4)
     mujoco.mju_axisAngle2Quat(knocked, np.array([1.0, 0, 0]), 1.2)
 
-    def knock(t, leader, follower):
-        if 2.0 <= t < 2.0 + 1.5 * run.platform.dt:  # knock the peg over, once, at 2 s
-            data.qpos[adr + 3 : adr + 7] = knocked
+    def knock_at_2_s(run: EpisodeRun) -> None:
+        model, data = run.platform.model, run.platform.data
+        adr = model.jnt_qposadr[model.body("peg").jntadr[0]]
 
-    run.session.servo_hooks.append(knock)
-    episode = run.run()
+        def knock(t, leader, follower):
+            if 2.0 <= t < 2.0 + 1.5 * run.platform.dt:  # knock the peg over, once
+                data.qpos[adr + 3 : adr + 7] = knocked
+
+        run.session.servo_hooks.append(knock)
+
+    episode = run_episode("peg_insert", "factr", "expert", 10_000, setup=knock_at_2_s)
     assert episode.outcome.cause == "peg_knocked_over"
     assert 2.0 <= episode.outcome.event_time <= 2.1  # the next policy tick
     assert episode.attempts == 1

@@ -54,7 +54,7 @@ class EvalConfig:
     # s per trial. The data episodes keep the paper's 30 s; its Table I times run past
     # that (cup handover 60-98 s, box opening 144 s and more), so an evaluation cannot
     # share the data's limit without cutting off the retries it means to measure. The
-    # scripted operators here finish in 8-30 s: 60 s leaves room for two or three
+    # scripted operators here finish in 8-40 s: 60 s leaves room for two or three
     # attempts without letting a stuck trial run for minutes.
     time_limit: float = 60.0
 

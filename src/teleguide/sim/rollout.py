@@ -9,6 +9,7 @@ the same under every method. How a method is built comes from its row of
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -243,6 +244,7 @@ def run_episode(
     exploration: ExplorationConfig = ExplorationConfig(),
     cue_yield: float = 0.0,
     time_limit: float | None = None,
+    setup: Callable[[EpisodeRun], None] | None = None,
 ) -> Episode:
     """Run one episode to success, failure or time-out; assisted methods use ``model``, a
     checkpoint directory or a loaded model (no model: they render no guidance). An
@@ -250,7 +252,9 @@ def run_episode(
     collection; the methods under evaluation run without it). ``cue_yield`` > 0 gives
     every operator that share per second of yielding to a felt cue (a population for a
     sensitivity study; 0, the presets' value, leaves them as drawn). ``time_limit`` (s)
-    replaces the task's 30 s (the data episodes') for an evaluation protocol."""
+    replaces the task's 30 s (the data episodes') for an evaluation protocol. ``setup``
+    is called with the episode before it runs, for an experiment that changes or watches
+    it (an operator's misjudgement set by hand, a servo hook)."""
     spec = get_method(method)
     if exploration.std > 0 and not spec.has_leader:
         raise ConfigError(f"{method!r} has no leader arm to perturb")
@@ -270,6 +274,8 @@ def run_episode(
         cue_yield=cue_yield,
         time_limit=time_limit,
     )
+    if setup is not None:
+        setup(run)
     return run.run()
 
 
