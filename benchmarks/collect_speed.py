@@ -4,6 +4,11 @@ Reports simulated seconds per wall second for the whole collection (episodes wri
 to a temporary folder, as ``teleguide collect`` does), for each of ``--repeats`` runs of
 the same seeds, and their median. The last line reads ``real-time factor: <x>`` (the
 median); the goal is 10x or more.
+
+With ``--cameras front --image-size 128x96`` each repeat runs the same seeds twice,
+without images and then rendering and encoding those cameras into video features, and
+prints both factors and their ratio; the last two lines read ``real-time factor without
+images: <x>`` and ``real-time factor with images: <y>``.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -30,33 +36,61 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--operators", default="mixed")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--cameras", nargs="*", default=[], help="e.g. front left_wrist")
+    parser.add_argument("--image-size", type=image_size, default=(128, 96), help="WxH")
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     print(f"task {args.task}, method {args.method}, operators {args.operators}")
-    factors = []
+    base = CollectConfig(
+        task=args.task,
+        method=args.method,
+        episodes=args.episodes,
+        operators=args.operators,
+        seed=0,
+        image_size=args.image_size,
+    )
+    settings = {"": base}
+    if args.cameras:
+        width, height = args.image_size
+        label = f"with {' '.join(args.cameras)} at {width}x{height}"
+        settings = {"without images": base, label: replace(base, cameras=tuple(args.cameras))}
+    factors: dict[str, list[float]] = {name: [] for name in settings}
     for repeat in range(args.repeats):
-        with tempfile.TemporaryDirectory() as tmp:
-            config = CollectConfig(
-                task=args.task,
-                method=args.method,
-                episodes=args.episodes,
-                operators=args.operators,
-                seed=0,
-                out=Path(tmp),
-            )
-            start = time.perf_counter()
-            summary = collect(config, progress=False)
-            wall = time.perf_counter() - start
-        simulated = summary["simulated_seconds"]
-        factors.append(simulated / wall)
-        print(
-            f"run {repeat + 1}: {summary['episodes']} episodes ({summary['successes']} "
-            f"successes), simulated {simulated:.0f} s, wall {wall:.0f} s on one core, "
-            f"{wall / summary['episodes']:.2f} s per episode, {factors[-1]:.1f}x"
-        )
+        for name, config in settings.items():  # alternated: both see the same machine
+            factors[name].append(run(config, f"run {repeat + 1}{', ' if name else ''}{name}"))
     print("goal: >= 10x real time (median of the runs)")
-    print(f"real-time factor: {float(np.median(factors)):.1f}")
+    if not args.cameras:
+        print(f"real-time factor: {float(np.median(factors[''])):.1f}")
+        return
+    without, with_images = (float(np.median(f)) for f in factors.values())
+    print(f"images cost {without / with_images:.2f}x the wall time of the same collection")
+    print(f"real-time factor without images: {without:.1f}")
+    print(f"real-time factor with images: {with_images:.1f}")
+
+
+def image_size(text: str) -> tuple[int, int]:
+    """``128x96`` as (width, height)."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"image size is WxH, e.g. 128x96; got {text!r}") from None
+    return width, height
+
+
+def run(config: CollectConfig, name: str) -> float:
+    """Collect once into a temporary folder; print and return the real-time factor."""
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        summary = collect(replace(config, out=Path(tmp)), progress=False)
+        wall = time.perf_counter() - start
+    simulated = summary["simulated_seconds"]
+    print(
+        f"{name}: {summary['episodes']} episodes ({summary['successes']} successes), "
+        f"simulated {simulated:.0f} s, wall {wall:.0f} s on one core, "
+        f"{wall / summary['episodes']:.2f} s per episode, {simulated / wall:.1f}x"
+    )
+    return simulated / wall
 
 
 if __name__ == "__main__":

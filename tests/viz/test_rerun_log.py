@@ -113,12 +113,10 @@ def test_the_cameras_are_logged(collection, gl, tmp_path):
 
 
 def test_an_assisted_dataset_logs_q_g_and_the_guidance_torque():
-    from teleguide.data.reader import Dataset
     from teleguide.data.schema import features
     from teleguide.viz.rerun_log import scalar_entities
 
-    info = {"fps": 25, "features": features(None, assisted=True), "data_path": ""}
-    paths = scalar_entities(Dataset(Path("x"), info, [], {}, {}))
+    paths = scalar_entities(features(None, assisted=True))
     assert paths["assist/q_norm"] == ("assist.q_norm", 0)
     assert paths["assist/g"] == ("assist.g", 0)
     assert {f"{s}/tau_guide/joint{j}" for s in SIDES for j in range(1, 8)} <= set(paths)

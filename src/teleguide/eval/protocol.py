@@ -7,6 +7,9 @@ uses small seeds by default), so evaluation operators are held out. Each finishe
 is appended to ``trials.jsonl``; running again resumes, skipping finished trials that
 match this run in seed, skill, model, guidance setting and simulation code (others run
 again).
+
+With ``record`` each trial this run runs is also logged to a rerun recording, under
+``<task>/trial_<i>/<method>``: the same trial's methods side by side, on one timeline.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import hashlib
 import json
 import math
 import multiprocessing as mp
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -22,14 +26,16 @@ import numpy as np
 from tqdm import tqdm
 
 from teleguide.assist.guidance import GuidanceConfig
-from teleguide.data.schema import action_slices
+from teleguide.data.schema import ENVIRONMENT, action_slices, features
 from teleguide.errors import CheckpointError, ConfigError, check_name
+from teleguide.sim.episode import episode_frames
 from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import load_model, run_episode
 from teleguide.sim.tasks import TASKS, get_task
 from teleguide.strict_json import dumps
 from teleguide.teleop.registry import METHODS, get_method
+from teleguide.viz.rerun_log import EpisodeOutcome, Recording
 
 EVAL_SEED = 100_000  # operators and initial states disjoint from collections
 
@@ -57,6 +63,9 @@ class EvalConfig:
     # scripted operators here finish in 8-40 s: 60 s leaves room for two or three
     # attempts without letting a stuck trial run for minutes.
     time_limit: float = 60.0
+    # A rerun recording (.rrd) of the trials this run runs (the viz extra); a resumed
+    # run records only the trials it had left. None records nothing.
+    record: Path | None = None
 
     def __post_init__(self) -> None:
         for task in self.tasks:
@@ -158,10 +167,20 @@ class TrialJob:
     guidance: GuidanceConfig
     cue_yield: float = 0.0
     time_limit: float = 60.0
+    record: bool = False  # also return the trial's dataset columns, for a recording
 
 
-def run_trial(job: TrialJob) -> TrialRecord:
-    """Run one trial (in a worker process)."""
+@dataclass(frozen=True)
+class TrialFrames:
+    """What a recording of one trial needs: its dataset columns and failure frame."""
+
+    columns: dict[str, np.ndarray]
+    failure_frame: int | None  # the first irreversible event's frame; None for a success
+
+
+def run_trial(job: TrialJob) -> tuple[TrialRecord, TrialFrames | None]:
+    """Run one trial (in a worker process); with ``job.record``, its frames come back
+    with it."""
     episode = run_episode(
         job.task,
         job.method,
@@ -182,7 +201,7 @@ def run_trial(job: TrialJob) -> TrialRecord:
         departure = float(np.abs(actor - tele).mean())
     else:
         mean_g = above = departure = 0.0
-    return TrialRecord(
+    record = TrialRecord(
         task=job.task,
         method=job.method,
         trial=job.trial,
@@ -200,6 +219,10 @@ def run_trial(job: TrialJob) -> TrialRecord:
         attempts=episode.attempts,
         time_limit=job.time_limit,
     )
+    if not job.record:
+        return record, None
+    failure = None if episode.outcome.success else episode.event_frame
+    return record, TrialFrames(episode_frames(episode), failure)
 
 
 def _finished(log: Path) -> dict[str, TrialRecord]:
@@ -263,6 +286,7 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
                     guidance=config.guidance,
                     cue_yield=config.cue_yield,
                     time_limit=config.time_limit,
+                    record=config.record is not None,
                 )
                 jobs.append(job)
     total = len(config.tasks) * len(config.methods) * config.trials
@@ -273,14 +297,19 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
         else mp.get_context("spawn").Pool(min(config.workers, len(jobs)))
     )
     results = map(run_trial, jobs) if pool is None else pool.imap_unordered(run_trial, jobs)
+    recording: AbstractContextManager[Recording | None] = (
+        nullcontext() if config.record is None else Recording(config.record, f"evaluate-{out.name}")
+    )
     try:
-        with open(log, "a") as f:
-            for record in results:
+        with open(log, "a") as f, recording as recorder:
+            for record, frames in results:
                 model_id, guidance_id = made_by[record.task, record.method]
                 record = replace(record, model=model_id, guidance=guidance_id, code=code)
                 f.write(dumps(asdict(record)) + "\n")
                 f.flush()
                 done[record.key] = record
+                if recorder is not None and frames is not None:
+                    _record(recorder, record, frames)
                 bar.update()
     finally:
         bar.close()
@@ -288,6 +317,18 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
             pool.terminate()
             pool.join()
     return [done[key] for key in wanted]
+
+
+def _record(recorder: Recording, record: TrialRecord, frames: TrialFrames) -> None:
+    """Log one finished trial under ``<task>/trial_<i>/<method>``."""
+    columns = frames.columns
+    names = get_task(record.task).feature_names() if ENVIRONMENT in columns else None
+    recorder.log_episode(
+        f"{record.task}/trial_{record.trial:03d}/{record.method}",
+        columns,
+        features(names, assisted="assist.g" in columns),
+        EpisodeOutcome(record.success, record.cause, frames.failure_frame),
+    )
 
 
 def paper_protocol(config: EvalConfig) -> EvalConfig:

@@ -11,6 +11,9 @@ With ``cameras`` the chosen cameras are rendered offscreen at every policy frame
 written as video features (:mod:`teleguide.sim.cameras`, :mod:`teleguide.data.video`);
 the cost per frame of rendering is measured and printed before the first episode, that
 of encoding after it. Without, nothing is rendered and the dataset is as before.
+
+With ``record`` each episode this run writes is also logged, as written, to a rerun
+recording (:mod:`teleguide.viz.rerun_log`), cameras included.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import math
 import multiprocessing as mp
 import time
 from collections.abc import Iterator
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +47,7 @@ from teleguide.strict_json import dumps
 from teleguide.teleop.methods import ExplorationConfig
 from teleguide.teleop.registry import METHODS, get_method
 from teleguide.teleop.session import SessionConfig
+from teleguide.viz.rerun_log import EpisodeOutcome, Recording, camera_frames
 
 POPULATIONS = (*SKILLS, "mixed")  # one skill, or a population drawn by seed
 
@@ -70,6 +75,9 @@ class CollectConfig:
     cameras: tuple[str, ...] = ()
     image_size: tuple[int, int] = (128, 96)  # pixels, (width, height), of every camera
     shadows: bool = False  # cast shadows in the images, at about 4x the rendering cost
+    # A rerun recording (.rrd) of the episodes this run collects, each under
+    # ``episode_<K>`` (the viz extra); None records nothing.
+    record: Path | None = None
 
     @property
     def exploration(self) -> ExplorationConfig:
@@ -160,6 +168,27 @@ def _check_made_by(out: Path, episodes: list[dict], made_by: dict[str, object]) 
             )
 
 
+def _record(
+    recorder: Recording,
+    frames: dict[str, np.ndarray],
+    record: dict,
+    dataset_features: dict[str, dict],
+    row: dict,
+) -> None:
+    """Log one episode, as written, under the dataset's own episode index."""
+    failure = int(record["failure_frame"])
+    outcome = EpisodeOutcome(
+        record["outcome"] == "success", str(record["cause"]), None if failure < 0 else failure
+    )
+    recorder.log_episode(
+        f"episode_{int(row['episode_index'])}",
+        frames,
+        dataset_features,
+        outcome,
+        camera_frames(frames),
+    )
+
+
 def collect(config: CollectConfig, progress: bool = True) -> dict:
     """Run the episodes into the dataset at ``config.out``, each written as soon as it
     and those before it have finished, then ``summary.json`` of the whole dataset."""
@@ -177,9 +206,8 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     if cameras.cameras:  # recorded only with cameras: a dataset without keeps its columns
         made_by["shadows"] = cameras.shadows
     videos = _video_features(task, cameras, fps, progress)
-    writer = DatasetWriter(
-        out, fps, features(task.feature_names(), assisted=assisted, videos=videos)
-    )
+    dataset_features = features(task.feature_names(), assisted=assisted, videos=videos)
+    writer = DatasetWriter(out, fps, dataset_features)
     # Episodes record their exploration themselves; a folder keeps one setting.
     _check_made_by(out, writer.episodes, {**made_by, **config.exploration.record()})
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
@@ -200,19 +228,25 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     else:
         pool = mp.get_context("spawn").Pool(min(config.workers, len(jobs)))
         results = pool.imap(_run, jobs)  # in order: the dataset's episodes follow the seeds
+    recording: AbstractContextManager[Recording | None] = (
+        nullcontext() if config.record is None else Recording(config.record, f"collect-{out.name}")
+    )
     try:
-        for frames, record in results:
-            start = time.perf_counter()
-            writer.add_episode(frames, task.description, {**record, **made_by})
-            if videos and progress and bar.n == bar.initial:
-                frame_count = len(frames["timestamp"]) * len(videos)
-                codec = next(iter(videos.values()))["info"]["video.codec"]
-                bar.write(
-                    f"writing {len(videos)} videos ({codec}): "
-                    f"{(time.perf_counter() - start) / frame_count * 1e3:.1f} ms per frame"
-                )
-            bar.update()
-            bar.set_postfix(success=sum(e["outcome"] == "success" for e in writer.episodes))
+        with recording as recorder:
+            for frames, record in results:
+                start = time.perf_counter()
+                writer.add_episode(frames, task.description, {**record, **made_by})
+                if videos and progress and bar.n == bar.initial:
+                    frame_count = len(frames["timestamp"]) * len(videos)
+                    codec = next(iter(videos.values()))["info"]["video.codec"]
+                    bar.write(
+                        f"writing {len(videos)} videos ({codec}): "
+                        f"{(time.perf_counter() - start) / frame_count * 1e3:.1f} ms per frame"
+                    )
+                if recorder is not None:
+                    _record(recorder, frames, record, dataset_features, writer.episodes[-1])
+                bar.update()
+                bar.set_postfix(success=sum(e["outcome"] == "success" for e in writer.episodes))
     finally:
         bar.close()
         if pool is not None:

@@ -1,29 +1,30 @@
-"""One recorded episode as a rerun recording (``.rrd``), written headless.
+"""Episodes as a rerun recording (``.rrd``), written headless.
 
-Everything lies on one timeline, ``time``, in seconds from the dataset's ``timestamp``:
-both arms' follower and leader joint positions (and gripper, trigger), the contact
-torques, the leader torques, ``assist.q_norm``, ``assist.g`` and ``assist.tau_guide``
-where the dataset recorded them, every camera's frames, and the outcome and failure
-frame as text events. Scalars go in as columns (one call per entity, not per frame).
+A recording holds one or more episodes, each under its own entity prefix (none for a
+single replayed episode; ``episode_<K>`` for a collection; ``<task>/trial_<i>/<method>``
+for an evaluation, so that one trial's methods sit side by side). Each lies on one
+timeline, ``time``, in seconds from its own start: both arms' follower and leader joint
+positions (and gripper, trigger), the contact torques, the leader torques,
+``assist.q_norm``, ``assist.g`` and ``assist.tau_guide`` where they were recorded, every
+camera's frames, and the outcome and failure frame as text events. Scalars go in as
+columns (one call per entity, not per frame).
 
-``rerun`` (the ``viz`` extra) is imported only here, inside :func:`replay`, so that the
+``rerun`` (the ``viz`` extra) is imported only here, when a recording opens, so that the
 core never needs it. Written for rerun-sdk 0.23 and later (``set_time``, ``Scalars``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from teleguide.data.reader import Dataset, load_dataset
 from teleguide.data.schema import CONTACT, IMAGES, LEADER_TORQUE, STATE
 from teleguide.errors import ConfigError, DatasetError
-
-if TYPE_CHECKING:
-    import rerun
 
 TIMELINE = "time"
 EVENTS = "events"
@@ -41,7 +42,8 @@ def _rerun() -> ModuleType:
     try:
         import rerun as rr
     except ImportError:
-        raise ConfigError('replay needs rerun (the viz extra): pip install -e ".[viz]"') from None
+        message = 'recordings need rerun (the viz extra): pip install -e ".[viz]"'
+        raise ConfigError(message) from None
     return rr
 
 
@@ -57,10 +59,10 @@ def entity(name: str, group: str) -> str:
     return f"{side}/{group}/{part}"
 
 
-def scalar_entities(dataset: Dataset) -> dict[str, tuple[str, int]]:
-    """Entity path -> (feature, column) of every scalar series :func:`replay` logs."""
+def scalar_entities(features: Mapping[str, dict]) -> dict[str, tuple[str, int]]:
+    """Entity path -> (feature, column) of every scalar series logged for a dataset with
+    these LeRobot ``features``."""
     out: dict[str, tuple[str, int]] = {}
-    features = dataset.features
     state = features.get(STATE, {}).get("names") or []
     for i, name in enumerate(state):
         if name.endswith(".pos"):  # positions only: the velocities would double the plots
@@ -78,59 +80,114 @@ def scalar_entities(dataset: Dataset) -> dict[str, tuple[str, int]]:
     return out
 
 
+@dataclass(frozen=True)
+class EpisodeOutcome:
+    """What the events of one logged episode say."""
+
+    success: bool
+    cause: str
+    failure_frame: int | None  # first irreversible event; None for a success or unknown
+
+
+class Recording:
+    """A rerun recording streamed to a file (no viewer is spawned), one episode at a
+    time: each under its own entity prefix, all on the ``time`` timeline in seconds from
+    its own start, so that episodes (or the same trial under two methods) line up.
+
+    Use it as a context manager: leaving it flushes and writes the footer rerun's reader
+    needs, also when the run stops on an error."""
+
+    def __init__(self, path: Path | str, recording_id: str) -> None:
+        self.rr = _rerun()
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.stream = self.rr.RecordingStream("teleguide", recording_id=recording_id)
+        self.stream.save(self.path)
+        self.episodes = 0
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Flush and finish the file."""
+        self.stream.disconnect()
+
+    def log_episode(
+        self,
+        prefix: str,
+        columns: Mapping[str, np.ndarray],
+        features: Mapping[str, dict],
+        outcome: EpisodeOutcome,
+        images: Mapping[str, np.ndarray] | None = None,
+    ) -> None:
+        """Log one episode's dataset ``columns`` (as :func:`teleguide.data.columns.
+        frame_columns` builds them, or as a dataset reads them back) under ``prefix``
+        ("" for none): its scalar series, ``images`` (camera -> (T, h, w, 3) frames) and
+        the outcome and failure frame as events."""
+        rr, rec = self.rr, self.stream
+        length = len(columns["timestamp"])
+        t = np.asarray(columns["timestamp"], dtype=np.float64).reshape(-1)
+        base = prefix.strip("/") + "/" if prefix.strip("/") else ""
+        times = [rr.TimeColumn(TIMELINE, duration=t)]
+        for path, (key, column) in scalar_entities(features).items():
+            if key not in columns:
+                continue
+            values = np.asarray(columns[key], dtype=np.float64).reshape(length, -1)[:, column]
+            rec.send_columns(base + path, indexes=times, columns=rr.Scalars.columns(scalars=values))
+        for camera, frames in (images or {}).items():
+            for time, image in zip(t, frames, strict=True):
+                rec.set_time(TIMELINE, duration=float(time))
+                rec.log(f"{base}cameras/{camera}", rr.Image(image))
+        self._log_events(base + EVENTS, t, outcome)
+        self.episodes += 1
+
+    def _log_events(self, path: str, t: np.ndarray, outcome: EpisodeOutcome) -> None:
+        """The outcome at the last frame and the failure frame at its own."""
+        if not len(t):
+            return
+        rr, rec = self.rr, self.stream
+        failure = outcome.failure_frame
+        if failure is not None and failure >= 0 and not outcome.success:
+            rec.set_time(TIMELINE, duration=float(t[min(failure, len(t) - 1)]))
+            rec.log(path, rr.TextLog(f"failure frame {failure}", level=rr.TextLogLevel.WARN))
+        text = "success" if outcome.success else f"failure: {outcome.cause or 'unknown'}"
+        rec.set_time(TIMELINE, duration=float(t[-1]))
+        level = rr.TextLogLevel.INFO if outcome.success else rr.TextLogLevel.ERROR
+        rec.log(path, rr.TextLog(text, level=level))
+
+
+def camera_frames(columns: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Camera name -> frames of the ``observation.images.<camera>`` columns present."""
+    prefix = IMAGES + "."
+    return {k.removeprefix(prefix): v for k, v in columns.items() if k.startswith(prefix)}
+
+
 def replay(dataset_dir: Path | str, episode: int, out_rrd: Path | str) -> Path:
     """Log episode ``episode`` of the dataset at ``dataset_dir`` to the file ``out_rrd``
     (no viewer is spawned); returns the file's path."""
-    rr = _rerun()
+    _rerun()  # refuse before reading anything when the extra is missing
     dataset = load_dataset(dataset_dir)  # an unreadable one: a DatasetError naming the file
+    check_episode(dataset, episode)
+    columns = dataset.episode(episode)
+    length = int(dataset.row(episode)["length"])
+    if "timestamp" not in columns:
+        columns = {**columns, "timestamp": np.arange(length) / dataset.fps}
+    keys = [k for k in dataset.videos if dataset.locates(episode, k)]
+    images = camera_frames(dataset.video_frames(episode, keys)) if keys else {}
+    label, row = dataset.labels[episode], dataset.row(episode)
+    outcome = EpisodeOutcome(label.success, str(row.get("cause", "")), label.failure_frame)
+    out = Path(out_rrd)
+    with Recording(out, f"{dataset.root.name}-episode-{episode}") as recording:
+        recording.log_episode("", columns, dataset.features, outcome, images)
+    return out
+
+
+def check_episode(dataset: Dataset, episode: int) -> None:
+    """Refuse an episode the dataset does not have, naming the ones it has."""
     if episode not in {int(e["episode_index"]) for e in dataset.episodes}:
         shown = sorted(int(e["episode_index"]) for e in dataset.episodes)
         span = f"{shown[0]}..{shown[-1]}" if shown else "none"
         raise DatasetError(f"{dataset.root}: no episode {episode}; it has episodes {span}")
-    frames = dataset.episode(episode)
-    length = int(dataset.row(episode)["length"])
-    stamps = frames.get("timestamp", np.arange(length) / dataset.fps)
-    t = np.asarray(stamps, dtype=np.float64).reshape(-1)
-    out = Path(out_rrd)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    rec = rr.RecordingStream("teleguide", recording_id=f"{dataset.root.name}-episode-{episode}")
-    rec.save(out)
-    try:
-        times = [rr.TimeColumn(TIMELINE, duration=t)]
-        for path, (key, column) in scalar_entities(dataset).items():
-            values = np.asarray(frames[key], dtype=np.float64).reshape(length, -1)[:, column]
-            rec.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=values))
-        _log_images(rr, rec, dataset, episode, t)
-        _log_events(rr, rec, dataset, episode, t)
-    finally:
-        rec.disconnect()  # flushes and writes the file's footer
-    return out
-
-
-def _log_images(
-    rr: ModuleType, rec: rerun.RecordingStream, dataset: Dataset, episode: int, t: np.ndarray
-) -> None:
-    """Each camera's frame at each row, under ``cameras/<camera>``."""
-    keys = [k for k in dataset.videos if dataset.locates(episode, k)]
-    for key, images in dataset.video_frames(episode, keys).items():
-        path = f"cameras/{key.removeprefix(IMAGES + '.')}"
-        for time, image in zip(t, images, strict=True):
-            rec.set_time(TIMELINE, duration=float(time))
-            rec.log(path, rr.Image(image))
-
-
-def _log_events(
-    rr: ModuleType, rec: rerun.RecordingStream, dataset: Dataset, episode: int, t: np.ndarray
-) -> None:
-    """The outcome at the last frame and the failure frame at its own, under ``events``."""
-    if not len(t):
-        return
-    label, row = dataset.labels[episode], dataset.row(episode)
-    failure = label.failure_frame
-    if failure is not None and not label.success:
-        rec.set_time(TIMELINE, duration=float(t[min(failure, len(t) - 1)]))
-        rec.log(EVENTS, rr.TextLog(f"failure frame {failure}", level=rr.TextLogLevel.WARN))
-    outcome = "success" if label.success else f"failure: {row.get('cause', 'unknown')}"
-    rec.set_time(TIMELINE, duration=float(t[-1]))
-    level = rr.TextLogLevel.INFO if label.success else rr.TextLogLevel.ERROR
-    rec.log(EVENTS, rr.TextLog(f"episode {episode}: {outcome}", level=level))
