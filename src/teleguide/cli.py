@@ -334,12 +334,21 @@ def replay(
     dataset: tyro.conf.Positional[Path],
     episode: int = 0,
     out: Path | None = None,
+    viewer: bool = False,
+    speed: float = 1.0,
 ) -> None:
     """Log one recorded episode to a rerun recording (``--out``, default
     ``DATASET/episode_K.rrd``), headless: both arms' joints, the contact and leader
     torques, the assistance's Q~, g and guidance torque where recorded, the cameras,
     and the outcome and failure frame as events, on one timeline. Open it with
-    ``rerun FILE``. Needs the viz extra. (No ``--viewer`` yet: it needs a display.)"""
+    ``rerun FILE``. Needs the viz extra. ``--viewer`` instead plays the episode's poses
+    in MuJoCo's passive viewer at ``--speed`` times real time (needs a display)."""
+    if viewer:
+        from teleguide.viz.viewer import view
+
+        shown = view(dataset, episode, speed=speed)
+        print(f"showed {shown} frames of episode {episode}")
+        return
     from teleguide.viz.rerun_log import replay as run
 
     target = run(dataset, episode, out or dataset / f"episode_{episode}.rrd")

@@ -26,6 +26,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleguide.assist.guidance import GuidanceConfig
+from teleguide.data.recording import EpisodeOutcome, Recording
 from teleguide.data.schema import ENVIRONMENT, action_slices, features
 from teleguide.errors import CheckpointError, ConfigError, check_name
 from teleguide.sim.episode import episode_frames
@@ -35,7 +36,6 @@ from teleguide.sim.rollout import load_model, run_episode
 from teleguide.sim.tasks import TASKS, get_task
 from teleguide.strict_json import dumps
 from teleguide.teleop.registry import METHODS, get_method
-from teleguide.viz.rerun_log import EpisodeOutcome, Recording
 
 EVAL_SEED = 100_000  # operators and initial states disjoint from collections
 

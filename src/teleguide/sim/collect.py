@@ -13,7 +13,7 @@ the cost per frame of rendering is measured and printed before the first episode
 of encoding after it. Without, nothing is rendered and the dataset is as before.
 
 With ``record`` each episode this run writes is also logged, as written, to a rerun
-recording (:mod:`teleguide.viz.rerun_log`), cameras included.
+recording (:mod:`teleguide.data.recording`), cameras included.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleguide.data.labels import outcome_counts
+from teleguide.data.recording import EpisodeOutcome, Recording, camera_frames
 from teleguide.data.schema import features, image_key
 from teleguide.data.video import video_feature
 from teleguide.data.writer import DatasetWriter
@@ -47,7 +48,6 @@ from teleguide.strict_json import dumps
 from teleguide.teleop.methods import ExplorationConfig
 from teleguide.teleop.registry import METHODS, get_method
 from teleguide.teleop.session import SessionConfig
-from teleguide.viz.rerun_log import EpisodeOutcome, Recording, camera_frames
 
 POPULATIONS = (*SKILLS, "mixed")  # one skill, or a population drawn by seed
 
