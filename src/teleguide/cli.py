@@ -70,7 +70,8 @@ def evaluate(
 ) -> None:
     """Every task x method x trial with held-out operators (resumable); writes
     results.json, table.md/.csv/.tex, the figures and report.md. ``--protocol paper``:
-    every task, 40 trials per task and method."""
+    the paper's tasks (Table I's two groups), 40 trials per task and method (or
+    ``--trials N``)."""
     from teleguide.eval.protocol import evaluate as run
     from teleguide.eval.protocol import paper_protocol
     from teleguide.eval.report import markdown_table, write_report
@@ -275,11 +276,13 @@ def _require_hw_extra() -> None:
 
 
 def tasks() -> None:
-    """List the simulated tasks, one line each."""
-    from teleguide.sim.tasks import list_tasks
+    """List the simulated tasks, one line each, with the paper's group (``-``: a task
+    the paper does not have)."""
+    from teleguide.sim.tasks import group_of, list_tasks
 
     for name, description in list_tasks().items():
-        print(f"{name:14s} {description}")
+        group = group_of(name)
+        print(f"{name:14s} {'-' if group is None else f'group {group}':8s} {description}")
 
 
 def methods() -> None:

@@ -19,7 +19,7 @@ import json
 import math
 import multiprocessing as mp
 from contextlib import AbstractContextManager, nullcontext
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +33,7 @@ from teleguide.sim.episode import episode_frames
 from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import load_model, run_episode
-from teleguide.sim.tasks import TASKS, get_task
+from teleguide.sim.tasks import TASKS, get_task, paper_tasks
 from teleguide.strict_json import dumps
 from teleguide.teleop.registry import METHODS, get_method
 
@@ -331,6 +331,13 @@ def _record(recorder: Recording, record: TrialRecord, frames: TrialFrames) -> No
     )
 
 
+PAPER_TRIALS = 40  # per task and method, as the paper's Table I
+
+
 def paper_protocol(config: EvalConfig) -> EvalConfig:
-    """Every available task, 40 trials per task and method, as in the paper."""
-    return replace(config, tasks=tuple(TASKS), trials=40)
+    """The paper's tasks (those the registry has, in Table I's order; ``peg_insert``, not
+    one of them, is left out) and its 40 trials per task and method, unless ``config``
+    asks for another number of trials than the default (a quick look at all ten)."""
+    default = next(f.default for f in fields(EvalConfig) if f.name == "trials")
+    trials = PAPER_TRIALS if config.trials == default else config.trials
+    return replace(config, tasks=paper_tasks(), trials=trials)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from teleguide.eval.protocol import EvalConfig, TrialRecord
+from teleguide.sim.tasks import GROUPS, group_of
 from teleguide.strict_json import dumps
 
 
@@ -71,12 +72,25 @@ def table_rows(results: dict, tasks: list[str], methods: list[str]) -> list[list
     return rows
 
 
+def grouped(tasks: list[str]) -> list[tuple[str, list[str]]]:
+    """The tasks as Table I lays them out: the paper's Group 1, then Group 2, then the
+    tasks the paper does not have, each in the order given; empty sections left out."""
+    sections: dict[int | None, list[str]] = {1: [], 2: [], None: []}
+    for task in tasks:
+        sections[group_of(task)].append(task)
+    titles = {**GROUPS, None: "Not in the paper"}
+    return [(titles[g], members) for g, members in sections.items() if members]
+
+
 def markdown_table(results: dict, tasks: list[str], methods: list[str]) -> str:
-    """Table I in Markdown."""
-    header = ["method", *[f"{t} {c}" for t in tasks for c in ("time (s)", "success")]]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(r) + " |" for r in table_rows(results, tasks, methods)]
-    return "\n".join(lines)
+    """Table I in Markdown: one table per group of the paper, each under its title."""
+    parts = []
+    for title, members in grouped(tasks):
+        header = ["method", *[f"{t} {c}" for t in members for c in ("time (s)", "success")]]
+        lines = [f"**{title}**", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        lines += ["| " + " | ".join(r) + " |" for r in table_rows(results, members, methods)]
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts)
 
 
 def csv_table(results: dict, tasks: list[str], methods: list[str]) -> str:
@@ -108,16 +122,23 @@ def csv_table(results: dict, tasks: list[str], methods: list[str]) -> str:
 
 
 def latex_table(results: dict, tasks: list[str], methods: list[str]) -> str:
-    """Table I as a LaTeX tabular (booktabs)."""
-    names = [t.replace("_", r"\_") for t in tasks]
+    """Table I as a LaTeX tabular (booktabs), the paper's groups spanning their tasks."""
+    sections = grouped(tasks)
+    ordered = [t for _, members in sections for t in members]
+    names = [t.replace("_", r"\_") for t in ordered]
+    spans = " & ".join(
+        rf"\multicolumn{{{2 * len(members)}}}{{c}}{{\textbf{{{title.split(':')[0]}}}}}"
+        for title, members in sections
+    )
     lines = [
-        r"\begin{tabular}{l" + "cc" * len(tasks) + "}",
+        r"\begin{tabular}{l" + "cc" * len(ordered) + "}",
         r"\toprule",
+        " & " + spans + r" \\",
         "Method & " + " & ".join(rf"\multicolumn{{2}}{{c}}{{{n}}}" for n in names) + r" \\",
-        " & " + " & ".join(["Time (s) & Success"] * len(tasks)) + r" \\",
+        " & " + " & ".join(["Time (s) & Success"] * len(ordered)) + r" \\",
         r"\midrule",
     ]
-    for row in table_rows(results, tasks, methods):
+    for row in table_rows(results, ordered, methods):
         cells = [c.replace("±", r"$\pm$") for c in row]
         cells[0] = cells[0].replace("_", r"\_")
         lines.append(" & ".join(cells) + r" \\")

@@ -39,6 +39,9 @@ class Task(ABC):
     name: str = ""
     description: str = ""
     time_limit: float = 30.0  # s, as the paper's data episodes
+    # The paper's Table I group: 1 basic (single-stage) or 2 interactive fine-grained
+    # (multi-step, inter-object, small objects); None for a task the paper does not have.
+    group: int | None = None
     # Bodies that must stay on the table (dropped or knocked off is a failure).
     tracked_bodies: tuple[str, ...] = ()
     # Sites that mark a randomised goal (where to set something down): the camera sees

@@ -52,6 +52,7 @@ class BoxOpen(Task):
     """
 
     name = "box_open"
+    group = 1
     description = "left steadies a box by its ledge, right lifts the hinged lid past 120 deg"
     tracked_bodies = ("box", "lid")
 

@@ -47,6 +47,7 @@ class CupHandover(Task):
     """
 
     name = "cup_handover"
+    group = 2
     description = "left picks a cup, hands it to right, right places it on the target"
     tracked_bodies = ("cup",)
     goal_sites = ("target",)

@@ -56,6 +56,7 @@ class PenUncap(Task):
     """
 
     name = "pen_uncap"
+    group = 1
     description = "left lifts a pen from its holder, right pulls the cap off, pen set on target"
     tracked_bodies = ("pen", "cap", "holder")
 
