@@ -78,7 +78,7 @@ def grouped(tasks: list[str]) -> list[tuple[str, list[str]]]:
     sections: dict[int | None, list[str]] = {1: [], 2: [], None: []}
     for task in tasks:
         sections[group_of(task)].append(task)
-    titles = {**GROUPS, None: "Not in the paper"}
+    titles: dict[int | None, str] = {**GROUPS, None: "Not in the paper"}
     return [(titles[g], members) for g, members in sections.items() if members]
 
 
