@@ -78,7 +78,8 @@ def grouped(tasks: list[str]) -> list[tuple[str, list[str]]]:
     sections: dict[int | None, list[str]] = {1: [], 2: [], None: []}
     for task in tasks:
         sections[group_of(task)].append(task)
-    titles: dict[int | None, str] = {**GROUPS, None: "Not in the paper"}
+    titles: dict[int | None, str] = {None: "Not in the paper"}
+    titles.update(GROUPS)
     return [(titles[g], members) for g, members in sections.items() if members]
 
 
