@@ -78,9 +78,11 @@ def grouped(tasks: list[str]) -> list[tuple[str, list[str]]]:
     sections: dict[int | None, list[str]] = {1: [], 2: [], None: []}
     for task in tasks:
         sections[group_of(task)].append(task)
-    titles: dict[int | None, str] = {None: "Not in the paper"}
-    titles.update(GROUPS)
-    return [(titles[g], members) for g, members in sections.items() if members]
+    return [
+        ("Not in the paper" if g is None else GROUPS[g], members)
+        for g, members in sections.items()
+        if members
+    ]
 
 
 def markdown_table(results: dict, tasks: list[str], methods: list[str]) -> str:
