@@ -42,6 +42,7 @@ from teleguide.errors import ConfigError, DatasetError
 from teleguide.sim.scene import SceneConfig, build_follower_scene
 from teleguide.sim.tasks import TASKS, get_task
 from teleguide.sim.tasks.base import Task
+from teleguide.viz.rerun_log import check_episode
 
 # As plain ints: MuJoCo's enums do not compare equal to the model's numpy ints in tuples.
 _FREE, _HINGE, _SLIDE = (
@@ -288,10 +289,7 @@ class KinematicReplay:
     @classmethod
     def from_dataset(cls, dataset: Dataset, episode: int) -> KinematicReplay:
         """The replay of episode ``episode`` of a loaded dataset."""
-        shown = sorted(int(e["episode_index"]) for e in dataset.episodes)
-        if episode not in shown:
-            span = f"{shown[0]}..{shown[-1]}" if shown else "none"
-            raise DatasetError(f"{dataset.root}: no episode {episode}; it has episodes {span}")
+        check_episode(dataset, episode)
         features = dataset.features
         task = episode_task(dataset, episode) if ENVIRONMENT in features else None
         return cls(
