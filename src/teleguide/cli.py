@@ -1,5 +1,5 @@
 """One command line: ``teleguide demo | teleop | calibrate | tasks | methods | collect |
-collect-hw | inspect | train | evaluate | replay``.
+collect-hw | inspect | train | score | evaluate | replay``.
 
 Each command takes its stage's config whole (tyro builds the flags from the frozen
 dataclass), and every refusal of the library, a :class:`teleguide.errors.TeleguideError`,
@@ -34,7 +34,19 @@ if TYPE_CHECKING:
         StationConfig, Robot, Teleoperator, Mapping[str, JointCoupling], GravityCompensation
     ]
 
-EXIT_REFUSED = 2  # as argparse (and tyro) exit on a bad command line
+EXIT_REFUSED = 2
+# What train and score print of metrics.json.
+SUMMARY_KEYS = (
+    "auroc_q",
+    "auroc_aux",
+    "risk",
+    "time_matched_auroc",
+    "early_auroc_0_5s",
+    "early_auroc_1s",
+    "lead_time_median_s",
+    "false_alarm_rate",
+    "heldout_episodes",
+)  # as argparse (and tyro) exit on a bad command line
 
 Whole = tyro.conf.arg(name="")  # a config's fields as top-level flags
 
@@ -369,18 +381,33 @@ def train(
     from teleguide.learn.train import train as run
 
     metrics = run(dataset, out, config, labels=labels)
-    keys = (
-        "auroc_q",
-        "auroc_aux",
-        "risk",
-        "time_matched_auroc",
-        "early_auroc_0_5s",
-        "early_auroc_1s",
-        "lead_time_median_s",
-        "false_alarm_rate",
-        "heldout_episodes",
-    )
-    print(dumps({k: metrics[k] for k in keys}, indent=2))
+    print(dumps({k: metrics[k] for k in SUMMARY_KEYS}, indent=2))
+
+
+def score(
+    model: tyro.conf.Positional[Path],
+    dataset: Path | None = None,
+    labels: Path | None = None,
+    risk: Literal["q", "aux", "combined", "either"] | None = None,
+    false_alarm_target: float | None = None,
+    out: Path | None = None,
+) -> None:
+    """Score a trained model's failure warning again, every risk and reference: on its
+    held-out episodes, or on every episode of ``--dataset`` (with ``--labels``, as for
+    train), the warning refitted on the model's calibration episodes as in training;
+    ``--risk`` and ``--false-alarm-target`` change the configured ones. Writes
+    ``--out`` (default ``MODEL/metrics_<dataset folder>.json``, or
+    ``MODEL/metrics_rescored.json``) and prints the summary."""
+    from teleguide.data.lerobot import write_atomic
+    from teleguide.learn.score import score as run
+
+    metrics, _ = run(model, dataset, labels, risk, false_alarm_target)
+    name = "rescored" if dataset is None else Path(dataset).name
+    target = out or model / f"metrics_{name}.json"
+    text = dumps(metrics, indent=2) + "\n"  # missing values as null, as metrics.json
+    write_atomic(target, lambda tmp: tmp.write_text(text))
+    print(dumps({k: metrics[k] for k in SUMMARY_KEYS}, indent=2))
+    print(f"wrote {target}")
 
 
 COMMANDS: dict[str, Callable[..., None]] = {
@@ -393,6 +420,7 @@ COMMANDS: dict[str, Callable[..., None]] = {
     "collect-hw": collect_hw,
     "inspect": inspect,
     "train": train,
+    "score": score,
     "evaluate": evaluate,
     "replay": replay,
 }

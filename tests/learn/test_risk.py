@@ -51,3 +51,12 @@ def test_a_risk_reads_back_and_a_bad_one_is_refused():
         Risk.from_dict({**risk.to_dict(), "failure": "oracle"})
     older = {k: v for k, v in risk.to_dict().items() if k not in ("failure", "disagreement")}
     assert Risk.from_dict(older) == risk  # a risk file from before the ensemble
+
+
+def test_either_warns_where_either_scaled_signal_reaches_its_own_alarm():
+    risk = Risk(name="either", weights=(0.0, 1 / 0.4, 1 / 0.2))  # alarms at 0.4 and 0.2
+    q_norm = np.array([0.9, 0.5, 0.9, 0.5])  # 1 - Q~: 0.1, 0.5 (over its alarm), 0.1, 0.5
+    p_fail = np.array([0.05, 0.05, 0.3, 0.3])  # p^(H): under, under, over, over
+    np.testing.assert_allclose(risk.raw(q_norm, p_fail), [0.25, 1.25, 1.5, 1.5])
+    assert list(risk.raw(q_norm, p_fail) >= 1.0) == [False, True, True, True]
+    assert Risk.from_dict(risk.to_dict()) == risk

@@ -53,7 +53,7 @@ def test_outputs_and_determinism(collected, tmp_path, tiny):
         assert key in on_disk
     assert on_disk["risk"] == "combined"
     assert set(on_disk["risks"]) == {
-        f"{r}{u}" for r in ("q", "aux", "combined") for u in ("", "_uncertain")
+        f"{r}{u}" for r in ("q", "aux", "combined", "either") for u in ("", "_uncertain")
     }
     for entry in (*on_disk["risks"].values(), *on_disk["references"].values()):
         assert {*scored, "lead_time_median_s", "false_alarm_rate", "threshold"} <= set(entry)
@@ -205,9 +205,13 @@ def test_a_model_with_a_failure_ensemble_trains_scores_and_loads(collected, tmp_
     out = tmp_path / "ens"
     metrics = train(collected, out, replace(tiny, ensemble=3), progress=False)
     assert metrics["risk"] == "combined_ensemble"
-    assert {"aux_ensemble", "combined_ensemble", "combined_ensemble_uncertain"} <= set(
-        metrics["risks"]
-    )
+    assert {
+        "aux_ensemble",
+        "combined_ensemble",
+        "combined_ensemble_uncertain",
+        "either_ensemble",
+        "either_ensemble_uncertain",
+    } <= set(metrics["risks"])
     risk = Risk.from_dict(json.loads((out / "risk.json").read_text()))
     assert (risk.name, risk.failure) == ("combined", "ensemble")
     rows = list(csv.DictReader((out / "losses.csv").read_text().splitlines()))

@@ -54,7 +54,7 @@ class LearnConfig:
     # whether Q-trunk disagreement beyond the training data's raises it, and the share of
     # training successes allowed a warning longer than 0.5 s, which sets its threshold.
     # "combined" is chosen before any measurement: it contains the other two.
-    risk: Literal["q", "aux", "combined"] = "combined"
+    risk: Literal["q", "aux", "combined", "either"] = "combined"
     risk_uncertainty: bool = False
     risk_smoothing_s: float = 0.2
     false_alarm_target: float = 0.10
@@ -121,7 +121,7 @@ class LearnConfig:
         need(self.seed >= 0, "seed", ">= 0")
         need(self.device.split(":")[0] in ("cpu", "cuda"), "device", "cpu, cuda or cuda:N")
         need(len(self.observation_keys) > 0, "observation_keys", "at least one feature")
-        need(self.risk in ("q", "aux", "combined"), "risk", "q, aux or combined")
+        need(self.risk in ("q", "aux", "combined", "either"), "risk", "q, aux, combined or either")
         need(self.risk_smoothing_s >= 0, "risk_smoothing_s", ">= 0")
         need(0.0 <= self.false_alarm_target < 1.0, "false_alarm_target", "in [0, 1)")
         need(0.0 <= self.calibration_fraction < 1.0, "calibration_fraction", "in [0, 1)")

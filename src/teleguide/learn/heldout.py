@@ -184,11 +184,21 @@ def evaluate(
     else:
         risks = fit_risks(calibration, scores(model, train), train, config)
     qualities, fitted = {}, {}
-    for name, risk in risks.items():
+
+    def score_risk(name: str, risk: Risk) -> None:
         fit_raw = risk.raw(*risk_inputs(risk, fit_scores, calibration))
         held_raw = risk.raw(*risk_inputs(risk, held_scores, calibration))
         q, threshold = quality(fit_raw, held_raw, risk)
         qualities[name], fitted[name] = q, replace(risk, threshold=threshold)
+
+    for name, risk in risks.items():
+        score_risk(name, risk)
+    # "either" scales 1 - Q~ and p^(H) by the thresholds just set for each alone.
+    for name, risk in list(risks.items()):
+        if risk.name == "aux":
+            aux = fitted[name.replace("_uncertain", "")]
+            scales = (0.0, 1.0 / max(fitted["q"].threshold, 1e-9), 1.0 / max(aux.threshold, 1e-9))
+            score_risk(name.replace("aux", "either"), replace(risk, name="either", weights=scales))
     smoothing = risks["q"]
     references = {
         "time_alone": quality(fit.frame_index / fps, held.frame_index / fps, smoothing)[0],

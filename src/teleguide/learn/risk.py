@@ -6,7 +6,12 @@ Choices (``LearnConfig.risk``), each from the critic's outputs at the operator's
 - ``q``: ``1 - Q~``, the paper's (how unlikely success looks);
 - ``aux``: the failure probability ``p^(H)`` (failure within the next ``H`` frames);
 - ``combined``: ``sigmoid(b + w_q (1 - Q~) + w_p logit p^(H))``, a two-input logistic
-  calibration fitted on the calibration episodes' ``y^(H)``.
+  calibration fitted on the calibration episodes' ``y^(H)``;
+- ``either``: ``max(w_q (1 - Q~), w_p p^(H))``, with each input scaled by its own alarm
+  threshold on the calibration episodes (each reads 1 where it alone would warn): a
+  warning when either signal would give one. Unlike ``combined`` it fits no weight on the
+  calibration frames, so it cannot learn a sign from a handful of failures; it keeps
+  ``1 - Q~``'s early rise where the head warns late, and the head's where ``Q~`` does.
 
 ``p^(H)`` is the failure head's (``failure="head"``) or the mean of the failure
 ensemble's members (``failure="ensemble"``, when the model has one).
@@ -29,7 +34,8 @@ import numpy as np
 
 from teleguide.errors import CheckpointError
 
-RiskName = Literal["q", "aux", "combined"]
+RiskName = Literal["q", "aux", "combined", "either"]
+RISK_NAMES = ("q", "aux", "combined", "either")
 UNCERTAINTY_QUANTILE = 0.99  # of |Q1 - Q2| on training frames: where "far from data" starts
 
 
@@ -44,7 +50,8 @@ class Risk:
     smoothing and the alarm threshold."""
 
     name: str
-    weights: tuple[float, float, float] = (0.0, 1.0, 0.0)  # b, w_q, w_p (combined only)
+    # b, w_q, w_p: the combination's (combined), or the inputs' scales (either, b unused).
+    weights: tuple[float, float, float] = (0.0, 1.0, 0.0)
     # 99th percentile of the disagreement on the calibration episodes: the members' logit
     # standard deviation (ensemble), else |Q1 - Q2| / (Q_max - Q_min).
     uncertainty_ref: float | None = None
@@ -63,6 +70,9 @@ class Risk:
             risk = 1.0 - q_norm
         elif self.name == "aux":
             risk = np.asarray(p_fail, np.float64)
+        elif self.name == "either":
+            _, w_q, w_p = self.weights
+            risk = np.maximum(w_q * (1.0 - q_norm), w_p * np.asarray(p_fail, np.float64))
         else:
             b, w_q, w_p = self.weights
             risk = 1.0 / (1.0 + np.exp(-(b + w_q * (1.0 - q_norm) + w_p * _logit(p_fail))))
@@ -110,8 +120,10 @@ class Risk:
             raise CheckpointError(
                 f"risk needs name, weights, smoothing_s, threshold ({error})"
             ) from None
-        if risk.name not in ("q", "aux", "combined"):
-            raise CheckpointError(f"unknown risk {risk.name!r}; expected one of q, aux, combined")
+        if risk.name not in RISK_NAMES:
+            raise CheckpointError(
+                f"unknown risk {risk.name!r}; expected one of {', '.join(RISK_NAMES)}"
+            )
         if risk.failure not in ("head", "ensemble"):
             raise CheckpointError(f"unknown failure {risk.failure!r}; expected head or ensemble")
         if risk.disagreement not in ("q_trunks", "ensemble"):

@@ -141,6 +141,7 @@ class _Run:
 
     out: Path
     dataset: Dataset
+    labels: Path | None  # the labels file the outcomes came from (None: the metadata's)
     train_ids: list[int]
     calibration_ids: list[int]
     held_ids: list[int]
@@ -206,6 +207,7 @@ def _setup(
     return _Run(
         out=out,
         dataset=dataset,
+        labels=None if labels is None else Path(labels).resolve(),
         train_ids=train_ids,
         calibration_ids=calibration_ids,
         held_ids=held_ids,
@@ -274,6 +276,7 @@ def _finish(run: _Run, dataset_dir: Path | str, config: LearnConfig) -> dict:
         model.act_dim,
         dataset={
             "root": str(Path(dataset_dir).resolve()),
+            "labels": None if run.labels is None else str(run.labels),
             "fingerprint": checkpoint.fingerprint([train_t.observations, train_t.actions]),
             "episodes": len(run.dataset.episodes),
             "train_episodes": run.train_ids,

@@ -1,0 +1,51 @@
+"""``teleguide score``: a trained warning scored again, on its own held-out episodes (the
+figures of training, exactly) or on every episode of another dataset; a training set that
+changed is refused."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from teleguide.cli import main
+from teleguide.errors import CheckpointError
+from teleguide.learn.score import score
+from teleguide.strict_json import dumps
+
+
+def test_on_its_own_held_out_episodes_it_gives_trainings_figures(tiny_model):
+    trained = json.loads((tiny_model / "metrics.json").read_text())
+    metrics, risk = score(tiny_model)
+    again = json.loads(dumps(metrics))  # as metrics.json holds it: NaN as null
+    assert risk.name == trained["risk"] == "combined"
+    assert again["heldout_episodes"] == trained["heldout_episodes"]
+    assert again["risks"] == trained["risks"]  # the same numbers, not close ones
+    assert again["references"] == trained["references"]
+    assert {"either", "either_uncertain"} <= set(again["risks"])
+
+
+def test_another_dataset_is_scored_whole_with_the_risk_asked_for(tiny_model, collected):
+    metrics, risk = score(tiny_model, collected, risk="either", false_alarm_target=0.2)
+    assert metrics["heldout_episodes"] == 3  # every episode of the collection
+    assert metrics["risk"] == risk.name == "either"
+    assert metrics["time_matched_auroc"] == metrics["risks"]["either"]["time_matched_auroc"]
+
+
+def test_a_training_set_that_changed_is_refused(tiny_model, tmp_path):
+    copy = tmp_path / "model"
+    shutil.copytree(tiny_model, copy)
+    info = json.loads((copy / "config.json").read_text())
+    info["dataset"]["fingerprint"] = "0" * 16
+    (copy / "config.json").write_text(json.dumps(info))
+    with pytest.raises(CheckpointError, match="not what it was trained on"):
+        score(copy)
+
+
+def test_the_cli_writes_strict_json(tiny_model, collected, tmp_path, capsys):
+    out = tmp_path / "m.json"
+    main(["score", str(tiny_model), "--dataset", str(collected), "--out", str(out)])
+    text = out.read_text()
+    assert "NaN" not in text and json.loads(text)["heldout_episodes"] == 3
+    assert f"wrote {out}" in capsys.readouterr().out
