@@ -107,3 +107,13 @@ def test_gripper_closure_reads_zero_open_and_one_closed(platform):
         robot.send_action({"left_gripper.pos": np.array([1.0])})
         platform.step()
     assert robot.get_observation()["left_gripper.pos"][0] > 0.95
+
+
+def test_a_command_for_one_arm_leaves_the_other_arms_servos_as_sent(platform):
+    robot, ctrl = platform.robot(), platform.data.ctrl
+    robot.send_action({"left_joint.vel": np.full(7, 0.1), "right_joint.vel": np.full(7, 0.2)})
+    sent = robot.send_action({"left_joint.vel": np.full(7, 0.3)})
+    np.testing.assert_array_equal(ctrl[platform.arm_servos["left"]], 0.3)
+    np.testing.assert_array_equal(ctrl[platform.arm_dampers["left"]], 0.3)
+    np.testing.assert_array_equal(ctrl[platform.arm_servos["right"]], 0.2)
+    np.testing.assert_array_equal(sent["right_joint.vel"], 0.2)

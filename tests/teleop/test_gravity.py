@@ -35,3 +35,17 @@ def test_partial_compensation_lets_it_sag():
 def test_gain_must_be_valid():
     with pytest.raises(ConfigError):
         make_sim_session("gello", gravity_gain=float("nan"))
+
+
+def test_rows_give_the_same_torques_as_the_sides_and_zero_on_a_non_finite_side():
+    gravity = make_sim_session("gello")[1].method.gravity
+    q = np.stack([REACH, XARM7_HOME])
+    by_side = {s: t.copy() for s, t in gravity.update({"left": q[0], "right": q[1]}).items()}
+    rows = gravity.update_rows(q)
+    assert np.array_equal(rows, np.stack([by_side["left"], by_side["right"]]))
+    assert np.abs(rows).max() > 0.1
+    q[1, 2] = np.nan
+    rows = gravity.update_rows(q)
+    assert np.array_equal(rows[0], by_side["left"]) and np.all(rows[1] == 0.0)
+    with pytest.raises(ValueError, match="one row per side"):
+        gravity.update_rows(REACH)

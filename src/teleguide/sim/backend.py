@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from teleguide._indexing import fast_index
+from teleguide._indexing import grid_view
 from teleguide.arms import SIDES
 from teleguide.robot.coupling import JointCoupling
 from teleguide.sim.scene import (
@@ -71,12 +71,12 @@ class ContactTorque:
         nefc = data.nefc
         if self._force.size < nefc:
             self._force = np.zeros(max(nefc, 2 * self._force.size, 64))
-        force = self._force[:nefc]
         # MuJoCo orders rows equality, friction, limit, then contacts.
         first_contact = data.ne + data.nf + data.nl
-        force[:first_contact] = 0.0
-        force[first_contact:] = data.efc_force[first_contact:]
-        if nefc > first_contact:
+        if nefc > first_contact:  # only then is there a force to gather
+            force = self._force[:nefc]
+            force[:first_contact] = 0.0
+            force[first_contact:] = data.efc_force[first_contact:]
             mujoco.mj_mulJacTVec(self.model, data, self.qfrc, force)
         else:
             self.qfrc[:] = 0.0
@@ -207,54 +207,59 @@ class SimFollowerPair(Robot):
 
     def __init__(self, platform: SimPlatform) -> None:
         self.p = platform
-        m = platform.model
+        m, d = platform.model, platform.data
         self._features = self.action_features
         self._sent = {k: np.zeros(s) for k, s in self._features.items()}
-        # Both arms read with one gather per quantity into (side, joint) buffers; the
-        # observation's per-side entries are views of their rows.
-        self._qidx = np.stack([platform.qadr(m, platform.arm_joints[s]) for s in SIDES])
-        self._didx = np.stack([platform.dadr(m, platform.arm_joints[s]) for s in SIDES])
-        self._fidx = np.stack([platform.qadr(m, platform.fingers[s]) for s in SIDES])
+        # Both arms are read and commanded as (side, joint) arrays, each copied from or
+        # to a view of MuJoCo's buffer at the two arms' entries in one call; the
+        # observation's and the sent command's per-side entries are views of their rows.
+        didx = np.stack([platform.dadr(m, platform.arm_joints[s]) for s in SIDES])
+        self._qpos = grid_view(
+            d.qpos, np.stack([platform.qadr(m, platform.arm_joints[s]) for s in SIDES]), "joints"
+        )
+        self._qvel = grid_view(d.qvel, didx, "joint velocities")
+        self._contact = grid_view(platform.contact.qfrc, didx, "joint torques")
+        fingers = grid_view(
+            d.qpos, np.stack([platform.qadr(m, platform.fingers[s]) for s in SIDES]), "fingers"
+        )
+        self._finger_a, self._finger_b = fingers[:, :1], fingers[:, 1:]
         self._half_per_stroke = np.array([[0.5 / platform.finger_stroke[s]] for s in SIDES])
-        self._pos, self._vel, self._tau = (np.zeros(self._qidx.shape) for _ in range(3))
-        self._fingers, self._grip = np.zeros(self._fidx.shape), np.zeros((len(SIDES), 1))
+        self._pos, self._vel, self._tau = (np.zeros(self._qpos.shape) for _ in range(3))
+        self._grip = np.zeros((len(SIDES), 1))
         self._obs = {}
         for i, s in enumerate(SIDES):
             self._obs[f"{s}_joint.pos"] = self._pos[i]
             self._obs[f"{s}_joint.vel"] = self._vel[i]
             self._obs[f"{s}_joint.tau_ext"] = self._tau[i]
             self._obs[f"{s}_gripper.pos"] = self._grip[i]
-        self._servo = {s: fast_index(platform.arm_servos[s]) for s in SIDES}
-        self._fingers_ctrl = {s: fast_index(platform.finger_servos[s]) for s in SIDES}
-        self._damper = {s: fast_index(platform.arm_dampers[s]) for s in SIDES}
-        self._vmax = {s: m.actuator_ctrlrange[platform.arm_servos[s], 1].copy() for s in SIDES}
-        self._vmin = {s: -v for s, v in self._vmax.items()}
-        self.rejected_commands = 0  # count of non-finite command entries replaced by a stop
-        # Per side, everything send_action needs, looked up once.
-        self._plan = [
-            (
-                f"{s}_joint.vel",
-                f"{s}_gripper.pos",
-                self._sent[f"{s}_joint.vel"],
-                self._vmax[s],
-                self._vmin[s],
-                self._servo[s],
-                self._damper[s],
-                self._fingers_ctrl[s],
-                platform.finger_stroke[s],
-            )
-            for s in SIDES
+        servos = np.stack([platform.arm_servos[s] for s in SIDES])
+        self._servo = grid_view(d.ctrl, servos, "joint servos")
+        self._damper = grid_view(
+            d.ctrl, np.stack([platform.arm_dampers[s] for s in SIDES]), "joint dampers"
+        )
+        self._finger_ctrl = grid_view(
+            d.ctrl, np.stack([platform.finger_servos[s] for s in SIDES]), "finger servos"
+        )
+        self._vmax = m.actuator_ctrlrange[servos, 1].copy()
+        self._vmin = -self._vmax
+        self._asked = np.zeros(self._vmax.shape)  # the commanded velocities, both arms
+        self._sent_vel = np.zeros(self._vmax.shape)  # and after clamping
+        self._vel_keys = tuple(f"{s}_joint.vel" for s in SIDES)
+        for i, key in enumerate(self._vel_keys):
+            self._sent[key] = self._sent_vel[i]
+        # Per side, what the gripper command needs, looked up once.
+        self._grip_plan = [
+            (i, f"{s}_gripper.pos", self._sent[f"{s}_gripper.pos"], platform.finger_stroke[s])
+            for i, s in enumerate(SIDES)
         ]
+        self.rejected_commands = 0  # count of non-finite command entries replaced by a stop
 
     def get_observation(self) -> dict[str, np.ndarray]:
         """See :meth:`Robot.get_observation`."""
-        d = self.p.data
-        d.qpos.take(self._qidx, out=self._pos)
-        d.qvel.take(self._didx, out=self._vel)
-        self.p.contact.qfrc.take(self._didx, out=self._tau)
-        np.negative(self._tau, out=self._tau)
-        d.qpos.take(self._fidx, out=self._fingers)
-        np.add(self._fingers[:, :1], self._fingers[:, 1:], out=self._grip)
+        self._pos[...] = self._qpos
+        self._vel[...] = self._qvel
+        np.negative(self._contact, out=self._tau)
+        np.add(self._finger_a, self._finger_b, out=self._grip)
         self._grip *= self._half_per_stroke  # mean of the two fingers over the stroke
         return self._obs
 
@@ -266,33 +271,41 @@ class SimFollowerPair(Robot):
     def send_action(self, action: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """See :meth:`Robot.send_action`. Velocities clamp to the servo limit."""
         check_keys(action, self._features, "action")
-        ctrl = self.p.data.ctrl
-        for vel_key, grip_key, sent, vmax, vmin, servo, damper, fingers, stroke in self._plan:
-            vel = action.get(vel_key)
-            if vel is not None:
-                if type(vel) is not np.ndarray or vel.dtype != np.float64:
-                    vel = np.asarray(vel, dtype=float)
-                if not math.isfinite(vel @ vel):  # cheaper than isfinite().all() per tick
-                    bad = ~np.isfinite(vel)
-                    self.rejected_commands += int(bad.sum())
-                    vel = np.where(bad, 0.0, vel)
-                np.minimum(vel, vmax, out=sent)
-                np.maximum(sent, vmin, out=sent)
-                ctrl[servo] = sent
-                ctrl[damper] = sent
+        asked, sent = self._asked, self._sent_vel
+        given = []  # the rows commanded; an arm left out keeps its last command
+        for i, key in enumerate(self._vel_keys):
+            vel = action.get(key)
+            if vel is None:
+                asked[i] = sent[i]  # finite and in range already: it clamps to itself
+            else:
+                asked[i] = vel  # (7,) by check_keys, converted to float by the copy
+                given.append(i)
+        if not math.isfinite(float(np.vdot(asked, asked))):  # cheaper than isfinite().all()
+            bad = ~np.isfinite(asked)
+            self.rejected_commands += int(bad.sum())
+            asked[bad] = 0.0
+        np.minimum(asked, self._vmax, out=sent)
+        np.maximum(sent, self._vmin, out=sent)
+        if len(given) == len(SIDES):
+            self._servo[...] = sent
+            self._damper[...] = sent
+        else:
+            for i in given:
+                self._servo[i] = sent[i]
+                self._damper[i] = sent[i]
+        for i, grip_key, held, stroke in self._grip_plan:
             grip = action.get(grip_key)
             if grip is not None:
                 if type(grip) is np.ndarray and grip.shape == (1,):
                     g = float(grip[0])
                 else:
                     g = float(np.asarray(grip, dtype=float).reshape(-1)[0])
-                held = self._sent[grip_key]
                 if not math.isfinite(g):
                     self.rejected_commands += 1
                     g = held[0]  # hold the last command
                 g = min(max(g, 0.0), 1.0)
                 held[0] = g
-                ctrl[fingers] = g * stroke
+                self._finger_ctrl[i] = g * stroke
         return self._sent
 
 
@@ -303,42 +316,46 @@ class SimLeaderPair(Teleoperator):
 
     def __init__(self, platform: SimPlatform) -> None:
         self.p = platform
-        lm = platform.leader_model
+        lm, ld = platform.leader_model, platform.leader_data
         self._feedback = self.feedback_features
-        self._qidx = np.stack([platform.qadr(lm, platform.leader_joints[s]) for s in SIDES])
-        self._didx = np.stack([platform.dadr(lm, platform.leader_joints[s]) for s in SIDES])
-        self._tidx = np.array([lm.jnt_qposadr[platform.trigger[s]] for s in SIDES])
+        # As for the followers: both arms through views of MuJoCo's buffers (grid_view),
+        # the per-side entries views of the rows of (side, joint) arrays.
+        didx = np.stack([platform.dadr(lm, platform.leader_joints[s]) for s in SIDES])
+        qidx = np.stack([platform.qadr(lm, platform.leader_joints[s]) for s in SIDES])
+        self._qpos = grid_view(ld.qpos, qidx, "leader joints")
+        self._qvel = grid_view(ld.qvel, didx, "leader joint velocities")
+        tidx = np.array([lm.jnt_qposadr[platform.trigger[s]] for s in SIDES])
+        self._trigger = grid_view(ld.qpos, tidx, "triggers")
         self._travel = np.array([platform.trigger_travel[s] for s in SIDES])
-        self._pos, self._vel = np.zeros(self._qidx.shape), np.zeros(self._qidx.shape)
+        self._pos, self._vel = np.zeros(qidx.shape), np.zeros(qidx.shape)
         self._closure = np.zeros(len(SIDES))
         self._act = {}
         for i, s in enumerate(SIDES):
             self._act[f"{s}_joint.pos"] = self._pos[i]
             self._act[f"{s}_joint.vel"] = self._vel[i]
             self._act[f"{s}_gripper.pos"] = self._closure[i : i + 1]
-        self._motor = {s: fast_index(platform.leader_motors[s]) for s in SIDES}
+        motors = np.stack([platform.leader_motors[s] for s in SIDES])
+        self._motor = grid_view(ld.ctrl, motors, "leader motors")
         self._n = {s: len(platform.leader_joints[s]) for s in SIDES}
-        self.rendered = {s: np.zeros(self._n[s]) for s in SIDES}
-        self._tau_max = {
-            s: lm.actuator_ctrlrange[platform.leader_motors[s], 1].copy() for s in SIDES
-        }
-        self._tau_min = {s: -v for s, v in self._tau_max.items()}
-        self._hand = np.zeros(self._didx.shape)
+        self._tau_max = lm.actuator_ctrlrange[motors, 1].copy()
+        self._tau_min = -self._tau_max
+        self._asked = np.zeros(self._tau_max.shape)  # the feedback torques, both arms
+        self._rendered = np.zeros(self._tau_max.shape)  # and after saturation
+        self.rendered = {s: self._rendered[i] for i, s in enumerate(SIDES)}  # row views
+        self._effort_keys = tuple(f"{s}_joint.effort" for s in SIDES)
+        self._hand = np.zeros(didx.shape)
         self._squeeze = np.zeros(len(SIDES))
-        # Per side: where its hand and trigger act, and the row holding its torques.
-        self._hand_plan = [
-            (fast_index(self._didx[i]), int(lm.jnt_dofadr[platform.trigger[s]]), self._hand[i])
-            for i, s in enumerate(SIDES)
-        ]
+        # Where the hands and the triggers act.
+        self._applied = grid_view(ld.qfrc_applied, didx, "leader joint dofs")
+        trigger_dofs = np.array([lm.jnt_dofadr[platform.trigger[s]] for s in SIDES])
+        self._applied_trigger = grid_view(ld.qfrc_applied, trigger_dofs, "trigger dofs")
         self.rejected_feedback = 0
 
     def get_action(self) -> dict[str, np.ndarray]:
         """See :meth:`Teleoperator.get_action`."""
-        d = self.p.leader_data
-        d.qpos.take(self._qidx, out=self._pos)
-        d.qvel.take(self._didx, out=self._vel)
-        d.qpos.take(self._tidx, out=self._closure)
-        self._closure /= self._travel
+        self._pos[...] = self._qpos
+        self._vel[...] = self._qvel
+        np.divide(self._trigger, self._travel, out=self._closure)
         np.minimum(self._closure, 1.0, out=self._closure)
         np.maximum(self._closure, 0.0, out=self._closure)
         return self._act
@@ -351,19 +368,26 @@ class SimLeaderPair(Teleoperator):
     def send_feedback(self, feedback: Mapping[str, np.ndarray]) -> None:
         """See :meth:`Teleoperator.send_feedback`. The motors saturate at their limit."""
         check_keys(feedback, self._feedback, "feedback")
-        d = self.p.leader_data
-        for s in SIDES:
-            tau = feedback.get(f"{s}_joint.effort")
+        asked, rendered = self._asked, self._rendered
+        given = []  # the rows given; an arm left out keeps rendering what it did
+        for i, key in enumerate(self._effort_keys):
+            tau = feedback.get(key)
             if tau is None:
-                continue
-            tau = np.asarray(tau, dtype=float)
-            if not math.isfinite(tau @ tau):
-                bad = ~np.isfinite(tau)
-                self.rejected_feedback += int(bad.sum())
-                tau = np.where(bad, 0.0, tau)
-            np.minimum(tau, self._tau_max[s], out=self.rendered[s])
-            np.maximum(self.rendered[s], self._tau_min[s], out=self.rendered[s])
-            d.ctrl[self._motor[s]] = self.rendered[s]
+                asked[i] = rendered[i]  # finite and in range already: it saturates to itself
+            else:
+                asked[i] = tau  # (7,) by check_keys, converted to float by the copy
+                given.append(i)
+        if not math.isfinite(float(np.vdot(asked, asked))):
+            bad = ~np.isfinite(asked)
+            self.rejected_feedback += int(bad.sum())
+            asked[bad] = 0.0
+        np.minimum(asked, self._tau_max, out=rendered)
+        np.maximum(rendered, self._tau_min, out=rendered)
+        if len(given) == len(SIDES):
+            self._motor[...] = rendered
+        else:
+            for i in given:
+                self._motor[i] = rendered[i]
 
     def set_hand_torque(self, side: str, joint_torque: np.ndarray, trigger_torque: float = 0.0):
         """The operator's hand on one leader: joint torques (Nm) and trigger squeeze
@@ -393,12 +417,11 @@ class SimLeaderPair(Teleoperator):
             raise ValueError(
                 f"need {len(self._squeeze)} trigger torques, got {len(trigger_torques)}"
             )
-        applied = self.p.leader_data.qfrc_applied
-        for i, (dofs, trigger, hand) in enumerate(self._hand_plan):
-            applied[dofs] = hand
+        self._applied[...] = self._hand
+        for i in range(len(self._squeeze)):
             s = float(trigger_torques[i])
-            s = min(max(s, -1.0), 1.0) if math.isfinite(s) else 0.0
-            self._squeeze[i] = applied[trigger] = s
+            self._squeeze[i] = min(max(s, -1.0), 1.0) if math.isfinite(s) else 0.0
+        self._applied_trigger[...] = self._squeeze
 
 
 def make_sim_session(

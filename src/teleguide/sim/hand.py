@@ -286,6 +286,7 @@ class Hands:
         )
         self._reaction = np.array([max(a.p.haptic_reaction, 1e-3) for a in arms])
         self._previous, self._target = np.zeros((n, N_JOINTS)), np.zeros((n, N_JOINTS))
+        self._change = np.zeros((n, N_JOINTS))  # target - previous, from one plan to the next
         self._planned_velocity = np.zeros((n, N_JOINTS))  # d/dt of the intention, rad/s
         self._felt = np.zeros(n)
         self._effort = np.zeros(n)  # the hand's torque (largest joint), as it feels it
@@ -331,12 +332,11 @@ class Hands:
             if not self._planned:
                 self._previous[:] = self._target
                 self._planned = True
-            np.subtract(self._target, self._previous, out=self._planned_velocity)
-            self._planned_velocity /= self.period
+            np.subtract(self._target, self._previous, out=self._change)
+            np.divide(self._change, self.period, out=self._planned_velocity)
             self._t_last = t
         s = min((t - self._t_last) / self.period, 1.0)
-        out = self._target - self._previous
-        out *= s
+        out = self._change * s
         out += self._previous
         return out
 

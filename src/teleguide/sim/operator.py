@@ -455,7 +455,7 @@ class ArmOperator:
             knot = self._path[k] + (u - k) * step
             self.q_int = knot + s * self._goal_shift + self._adopted
             tangent = step * (len(self._path) - 1) + self._goal_shift
-            norm = math.sqrt(tangent @ tangent)
+            norm = math.sqrt(tangent.dot(tangent))  # @'s value (one ddot), at half its cost
             if norm > 1e-9:
                 self.travel = tangent / norm
             if self._tau >= self._seg_T + self._grip_shift[self.index]:

@@ -7,7 +7,7 @@ import math
 import mujoco
 import numpy as np
 
-from teleguide._indexing import fast_index
+from teleguide._indexing import fast_index, grid_view
 from teleguide.errors import ConfigError
 
 
@@ -24,12 +24,23 @@ class GravityCompensation:
         self.model = model
         self.data = mujoco.MjData(model)
         self.dofs = dofs
+        self.sides = tuple(dofs)
         self.gain = float(gain)
         self._qfrc = np.zeros(model.nv)
-        self.out = {side: np.zeros(len(d)) for side, d in dofs.items()}
+        qadr = {side: model.jnt_qposadr[model.dof_jntid[d]] for side, d in dofs.items()}
+        # Sides of one joint count are also served as the rows of one array
+        # (:meth:`update_rows`); ``out``'s entries are then views of its rows.
+        self._rows: np.ndarray | None = None
+        if len({len(d) for d in dofs.values()}) == 1:
+            self._rows = np.zeros((len(dofs), len(next(iter(dofs.values())))))
+            self.out = {side: self._rows[i] for i, side in enumerate(dofs)}
+            self._qpos_rows = grid_view(self.data.qpos, np.stack(list(qadr.values())), "joints")
+            self._qfrc_rows = grid_view(self._qfrc, np.stack(list(dofs.values())), "dofs")
+        else:
+            self.out = {side: np.zeros(len(d)) for side, d in dofs.items()}
         # Per side: where its angles go, where its torques come from, the array it fills.
         self._plan = [
-            (side, fast_index(model.jnt_qposadr[model.dof_jntid[d]]), fast_index(d), self.out[side])
+            (side, fast_index(qadr[side]), fast_index(d), self.out[side])
             for side, d in dofs.items()
         ]
 
@@ -44,9 +55,28 @@ class GravityCompensation:
             else:
                 d.qpos[adr] = 0.0
                 bad.append(side)
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_comPos(self.model, d)
-        mujoco.mj_rne(self.model, d, 0, self._qfrc)
+        self._compute()
         for side, _, dofs, row in self._plan:
             np.multiply(self._qfrc[dofs], self.gain if side not in bad else 0.0, out=row)
         return self.out
+
+    def update_rows(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`update` for angles given as one row per side, in ``sides`` order; the
+        torques, one row per side, in an array the next call reuses (``out``'s entries
+        are views of its rows). Needs sides of one joint count."""
+        if self._rows is None or q.shape != self._rows.shape:
+            raise ValueError(
+                f"update_rows needs one row per side of one joint count; got {q.shape}"
+            )
+        if not math.isfinite(float(np.vdot(q, q))):  # a side is non-finite: side by side
+            self.update(dict(zip(self.sides, q, strict=True)))
+            return self._rows
+        self._qpos_rows[...] = q
+        self._compute()
+        np.multiply(self._qfrc_rows, self.gain, out=self._rows)
+        return self._rows
+
+    def _compute(self) -> None:
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_rne(self.model, self.data, 0, self._qfrc)
