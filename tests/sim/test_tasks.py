@@ -24,9 +24,9 @@ def _world(name, seed):
     return task, model, data
 
 
-def test_registry_lists_four_tasks_with_descriptions():
+def test_registry_lists_the_tasks_with_descriptions():
     listed = list_tasks()
-    assert set(listed) >= {"cup_handover", "pen_uncap", "box_open", "peg_insert"}
+    assert set(listed) >= {"cup_handover", "pen_uncap", "box_open", "peg_insert", "spoon_grasp"}
     assert all(len(text) > 20 for text in listed.values())
     with pytest.raises(KeyError, match="unknown task"):
         get_task("juggling")
@@ -105,3 +105,32 @@ def test_a_misjudged_depth_fails_the_grasp_for_physical_reasons(monkeypatch):
     bad = run_episode("peg_insert", "factr", "expert", seed=3)
     assert not bad.outcome.success
     assert bad.outcome.cause not in ("success", "timeout")
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_the_whole_platform_steps_under_random_leader_torques(name):
+    """In the style of MuJoCo Menagerie's model tests: both worlds, the followers slaved
+    to leaders pushed about by random hand torques for 3 s, stay free of warnings and
+    NaN, and no object leaves the world (a body below the floor or far off)."""
+    from teleguide.sim.backend import PlatformConfig, SimPlatform, make_sim_session
+
+    task = get_task(name)
+    follower = build_follower_scene(task.scene, add_objects=task.add_objects)
+    platform = SimPlatform(PlatformConfig(scene=task.scene), follower_scene=follower)
+    task.randomize(platform.model, platform.data, np.random.default_rng(2))
+    mujoco.mj_forward(platform.model, platform.data)
+    _, session = make_sim_session("factr", platform=platform)
+    leaders = session.teleop
+    rng = np.random.default_rng(3)
+    torques = np.zeros((2, 7))
+    for tick in range(1500):  # 3 s at the 2 ms servo period
+        if tick % 50 == 0:  # a new push every 0.1 s, up to 3 Nm a joint
+            torques = rng.uniform(-3.0, 3.0, torques.shape)
+            leaders.set_hand_torques(torques, rng.uniform(-1.0, 1.0, 2))
+        session.tick()
+    for data in (platform.data, platform.leader_data):
+        assert warnings_raised(data) == {}
+        assert_finite_state(data)
+    for body in task.tracked_bodies:
+        x, y, z = platform.data.body(body).xpos
+        assert abs(x) < 2.0 and abs(y) < 2.0 and -0.05 < z < 2.0, (body, x, y, z)

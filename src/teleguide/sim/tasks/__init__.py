@@ -14,9 +14,10 @@ from teleguide.sim.tasks.box_open import BoxOpen
 from teleguide.sim.tasks.cup_handover import CupHandover
 from teleguide.sim.tasks.peg_insert import PegInsert
 from teleguide.sim.tasks.pen_uncap import PenUncap
+from teleguide.sim.tasks.spoon_grasp import SpoonGrasp
 
 TASKS: dict[str, type[Task]] = {
-    cls.name: cls for cls in (CupHandover, PenUncap, BoxOpen, PegInsert)
+    cls.name: cls for cls in (CupHandover, PenUncap, BoxOpen, PegInsert, SpoonGrasp)
 }
 
 
