@@ -56,12 +56,15 @@ def test_every_output_exists_and_parses(demo):
             assert entry["trials"] == 2
             assert entry["attempts_mean"] >= 1.0
     assert len(results["trials"]) == len(TASKS) * len(COMPARED) * 2
-    table = (ev / "table.md").read_text().splitlines()
-    assert [row.split("|")[1].strip() for row in table[2:]] == list(COMPARED)
+    blocks = (ev / "table.md").read_text().strip().split("\n\n")
+    tables = [b.splitlines() for b in blocks if b.startswith("|")]
+    assert len(tables) == 2  # cup_handover in the paper's Group 2, peg_insert not the paper's
+    for table in tables:
+        assert [row.split("|")[1].strip() for row in table[2:]] == list(COMPARED)
     rows = list(csv.reader((ev / "table.csv").read_text().splitlines()))
     assert [r[0] for r in rows[1:]] == list(COMPARED)
     tex = (ev / "table.tex").read_text()
-    assert tex.startswith(r"\begin{tabular}") and tex.count(r"\\") == len(COMPARED) + 2
+    assert tex.startswith(r"\begin{tabular}") and tex.count(r"\\") == len(COMPARED) + 3
     for png in ("completion_time.png", "success_rate.png"):
         assert (ev / png).read_bytes()[:4] == b"\x89PNG"
     report = (ev / "report.md").read_text()
