@@ -26,7 +26,8 @@ def _world(name, seed):
 
 def test_registry_lists_the_tasks_with_descriptions():
     listed = list_tasks()
-    assert set(listed) >= {"cup_handover", "pen_uncap", "box_open", "peg_insert", "spoon_grasp"}
+    expected = {"cup_handover", "pen_uncap", "box_open", "peg_insert", "spoon_grasp", "bowl_open"}
+    assert set(listed) >= expected
     assert all(len(text) > 20 for text in listed.values())
     with pytest.raises(KeyError, match="unknown task"):
         get_task("juggling")

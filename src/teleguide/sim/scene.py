@@ -20,6 +20,8 @@ from teleguide.robot.leader import LeaderConfig, LeaderHandles, add_leader
 # Collision bits: objects and the table collide with everything; each arm collides with
 # the world and with the other arm, never with itself.
 WORLD_BIT, LEFT_BIT, RIGHT_BIT = 1, 2, 4
+# Bits 8 and up are the tasks' own, reserved here so that no two tasks share one:
+SEAT_BIT = 8  # bowl_open: lid plates on invisible seats at the bowls' rims
 ARM_BITS = {"left": (LEFT_BIT, WORLD_BIT | RIGHT_BIT), "right": (RIGHT_BIT, WORLD_BIT | LEFT_BIT)}
 
 HOME_Q = XARM7_HOME

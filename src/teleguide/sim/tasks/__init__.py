@@ -10,6 +10,7 @@ from __future__ import annotations
 from teleguide.errors import check_name
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks.base import Task
+from teleguide.sim.tasks.bowl_open import BowlOpen
 from teleguide.sim.tasks.box_open import BoxOpen
 from teleguide.sim.tasks.cup_handover import CupHandover
 from teleguide.sim.tasks.peg_insert import PegInsert
@@ -17,7 +18,7 @@ from teleguide.sim.tasks.pen_uncap import PenUncap
 from teleguide.sim.tasks.spoon_grasp import SpoonGrasp
 
 TASKS: dict[str, type[Task]] = {
-    cls.name: cls for cls in (CupHandover, PenUncap, BoxOpen, PegInsert, SpoonGrasp)
+    cls.name: cls for cls in (CupHandover, PenUncap, BoxOpen, PegInsert, SpoonGrasp, BowlOpen)
 }
 
 
