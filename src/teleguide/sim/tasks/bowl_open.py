@@ -139,6 +139,7 @@ class BowlOpen(Task):
     """Uncover three bowls in turn: one hand holds the bowl, the other takes the lid."""
 
     name = "bowl_open"
+    group = 2
     description = "left holds each of three bowls by its lug, right lifts the lid and sets it aside"
     tracked_bodies = tuple(f"{p}{k}" for k in range(N_BOWLS) for p in ("bowl", "lid"))
     # Three lids in turn take an expert 28-38 s and a novice 40-56 s (the paper's own
