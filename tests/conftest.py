@@ -21,6 +21,21 @@ def warnings_raised(data: mujoco.MjData) -> dict[str, int]:
     }
 
 
+def task_world(name: str, seed: int):
+    """(task, model, data): a task's compiled follower scene at home, its objects placed
+    by ``seed`` and the kinematics computed."""
+    from teleguide.sim.scene import build_follower_scene
+    from teleguide.sim.tasks import get_task
+
+    task = get_task(name)
+    model = build_follower_scene(add_objects=task.add_objects).spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    task.randomize(model, data, np.random.default_rng(seed))
+    mujoco.mj_forward(model, data)
+    return task, model, data
+
+
 def assert_finite_state(data: mujoco.MjData) -> None:
     """Fail when any state variable is NaN or infinite."""
     for name in ("qpos", "qvel", "act", "qacc"):

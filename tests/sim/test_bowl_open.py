@@ -7,8 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from teleguide.sim.scene import build_follower_scene
-from teleguide.sim.tasks import get_task
+from conftest import task_world
 from teleguide.sim.tasks.base import set_free_pose
 from teleguide.sim.tasks.bowl_open import (
     BEAD,
@@ -22,13 +21,7 @@ from teleguide.sim.tasks.bowl_open import (
 
 
 def _world(seed: int):
-    task = get_task("bowl_open")
-    model = build_follower_scene(add_objects=task.add_objects).spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    task.randomize(model, data, np.random.default_rng(seed))
-    mujoco.mj_forward(model, data)
-    return task, model, data
+    return task_world("bowl_open", seed)
 
 
 def _bowls(model, data) -> np.ndarray:

@@ -3,20 +3,13 @@
 import mujoco
 import numpy as np
 
+from conftest import task_world
 from teleguide.sim.rollout import run_episode
-from teleguide.sim.scene import build_follower_scene
-from teleguide.sim.tasks import get_task
 from teleguide.sim.tasks.spoon_grasp import STEEL_ON_TABLE
 
 
 def _world(seed: int = 0):
-    task = get_task("spoon_grasp")
-    model = build_follower_scene(add_objects=task.add_objects).spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    task.randomize(model, data, np.random.default_rng(seed))
-    mujoco.mj_forward(model, data)
-    return task, model, data
+    return task_world("spoon_grasp", seed)
 
 
 def test_the_spoon_has_a_tablespoons_size_mass_and_steel_friction():

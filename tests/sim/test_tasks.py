@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import assert_finite_state, warnings_raised
+from conftest import assert_finite_state, task_world, warnings_raised
 from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import build_follower_scene
 from teleguide.sim.tasks import TASKS, get_task, list_tasks
@@ -16,12 +16,7 @@ TASK_NAMES = sorted(TASKS)
 
 def _world(name, seed):
     """A task's compiled scene at home, objects placed by ``seed``."""
-    task = get_task(name)
-    model = build_follower_scene(add_objects=task.add_objects).spec.compile()
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    task.randomize(model, data, np.random.default_rng(seed))
-    return task, model, data
+    return task_world(name, seed)
 
 
 def test_registry_lists_the_tasks_with_descriptions():

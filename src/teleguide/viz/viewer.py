@@ -53,26 +53,23 @@ _FREE, _HINGE, _SLIDE = (
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of wxyz quaternions."""
-    w1, x1, y1, z1 = a
-    w2, x2, y2, z2 = b
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )
+    """Hamilton product of wxyz quaternions (MuJoCo's)."""
+    out = np.empty(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, np.float64), np.asarray(b, np.float64))
+    return out
 
 
 def _conj(q: np.ndarray) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
+    out = np.empty(4)
+    mujoco.mju_negQuat(out, np.asarray(q, np.float64))
+    return out
 
 
 def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``v`` rotated by the unit quaternion ``q``."""
-    return _quat_mul(_quat_mul(q, np.array([0.0, *v])), _conj(q))[1:]
+    """``v`` rotated by the unit quaternion ``q`` (MuJoCo's)."""
+    out = np.empty(3)
+    mujoco.mju_rotVecQuat(out, np.asarray(v, np.float64), np.asarray(q, np.float64))
+    return out
 
 
 def _hold_last(values: np.ndarray) -> np.ndarray | None:
