@@ -172,12 +172,13 @@ class FakeViewer:
     def __init__(self, model, data, frames: int) -> None:
         self.model, self.data, self.frames = model, data, frames
         self.poses: list[np.ndarray] = []
+        self.closed = False
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc) -> None:
-        pass
+        self.closed = True  # view leaves the window's context: it is closed
 
     def is_running(self) -> bool:
         return len(self.poses) < self.frames
@@ -204,6 +205,7 @@ def test_view_syncs_every_recorded_pose(recorded, monkeypatch):
     assert view(root, 0, speed=1e6) == length
     expected = KinematicReplay.from_dataset(dataset, 0).qpos
     np.testing.assert_array_equal(np.array(opened[0].poses), expected)
+    assert opened[0].closed
     # A window closed early stops the replay there.
     monkeypatch.setattr(mujoco.viewer, "launch_passive", lambda m, d: launch_passive(m, d, 5))
     assert view(root, 0, speed=1e6) == 5

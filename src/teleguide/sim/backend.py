@@ -83,6 +83,37 @@ class ContactTorque:
         return self.qfrc
 
 
+def _bounded_rows(
+    given: Mapping[str, np.ndarray],
+    keys: tuple[str, ...],
+    scratch: np.ndarray,
+    out: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+) -> tuple[list[int], int]:
+    """Both arms' rows of a command (``given[keys[i]]`` into row ``i``), non-finite entries
+    replaced by 0 and clamped to ``[low, high]``, into ``out``; a row whose key is absent
+    keeps what ``out`` held (already finite and in range, it clamps to itself). Returns the
+    rows given and the count of non-finite entries replaced. One check and one clamp for
+    both arms, each servo tick."""
+    rows = []
+    for i, key in enumerate(keys):
+        value = given.get(key)
+        if value is None:
+            scratch[i] = out[i]
+        else:
+            scratch[i] = value  # (7,) by check_keys, converted to float by the copy
+            rows.append(i)
+    rejected = 0
+    if not math.isfinite(float(np.vdot(scratch, scratch))):  # cheaper than isfinite().all()
+        bad = ~np.isfinite(scratch)
+        rejected = int(bad.sum())
+        scratch[bad] = 0.0
+    np.minimum(scratch, high, out=out)
+    np.maximum(out, low, out=out)
+    return rows, rejected
+
+
 class SimPlatform:
     """Follower and leader worlds stepped together at the servo period."""
 
@@ -271,21 +302,11 @@ class SimFollowerPair(Robot):
     def send_action(self, action: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """See :meth:`Robot.send_action`. Velocities clamp to the servo limit."""
         check_keys(action, self._features, "action")
-        asked, sent = self._asked, self._sent_vel
-        given = []  # the rows commanded; an arm left out keeps its last command
-        for i, key in enumerate(self._vel_keys):
-            vel = action.get(key)
-            if vel is None:
-                asked[i] = sent[i]  # finite and in range already: it clamps to itself
-            else:
-                asked[i] = vel  # (7,) by check_keys, converted to float by the copy
-                given.append(i)
-        if not math.isfinite(float(np.vdot(asked, asked))):  # cheaper than isfinite().all()
-            bad = ~np.isfinite(asked)
-            self.rejected_commands += int(bad.sum())
-            asked[bad] = 0.0
-        np.minimum(asked, self._vmax, out=sent)
-        np.maximum(sent, self._vmin, out=sent)
+        sent = self._sent_vel
+        given, rejected = _bounded_rows(
+            action, self._vel_keys, self._asked, sent, self._vmin, self._vmax
+        )
+        self.rejected_commands += rejected
         if len(given) == len(SIDES):
             self._servo[...] = sent
             self._damper[...] = sent
@@ -368,21 +389,11 @@ class SimLeaderPair(Teleoperator):
     def send_feedback(self, feedback: Mapping[str, np.ndarray]) -> None:
         """See :meth:`Teleoperator.send_feedback`. The motors saturate at their limit."""
         check_keys(feedback, self._feedback, "feedback")
-        asked, rendered = self._asked, self._rendered
-        given = []  # the rows given; an arm left out keeps rendering what it did
-        for i, key in enumerate(self._effort_keys):
-            tau = feedback.get(key)
-            if tau is None:
-                asked[i] = rendered[i]  # finite and in range already: it saturates to itself
-            else:
-                asked[i] = tau  # (7,) by check_keys, converted to float by the copy
-                given.append(i)
-        if not math.isfinite(float(np.vdot(asked, asked))):
-            bad = ~np.isfinite(asked)
-            self.rejected_feedback += int(bad.sum())
-            asked[bad] = 0.0
-        np.minimum(asked, self._tau_max, out=rendered)
-        np.maximum(rendered, self._tau_min, out=rendered)
+        rendered = self._rendered
+        given, rejected = _bounded_rows(
+            feedback, self._effort_keys, self._asked, rendered, self._tau_min, self._tau_max
+        )
+        self.rejected_feedback += rejected
         if len(given) == len(SIDES):
             self._motor[...] = rendered
         else:
