@@ -16,9 +16,11 @@ from teleguide.sim.tasks.cup_handover import CupHandover
 from teleguide.sim.tasks.peg_insert import PegInsert
 from teleguide.sim.tasks.pen_uncap import PenUncap
 from teleguide.sim.tasks.spoon_grasp import SpoonGrasp
+from teleguide.sim.tasks.water_pour import WaterPour
 
 TASKS: dict[str, type[Task]] = {
-    cls.name: cls for cls in (CupHandover, PenUncap, BoxOpen, PegInsert, SpoonGrasp, BowlOpen)
+    cls.name: cls
+    for cls in (CupHandover, PenUncap, BoxOpen, PegInsert, SpoonGrasp, BowlOpen, WaterPour)
 }
 
 
