@@ -50,7 +50,7 @@ from teleguide.sim.tasks.water import CupShape, add_cup, add_particles, settled_
 
 Target = Callable[[dict[str, np.ndarray]], np.ndarray]
 SOURCE = CupShape(radius=0.040, height=0.075, wall=0.004, floor=0.005, mass=0.20)
-TARGET = CupShape(radius=0.035, height=0.095, wall=0.004, floor=0.005, mass=0.19)
+TARGET = CupShape(radius=0.0325, height=0.095, wall=0.004, floor=0.005, mass=0.19)
 N_DROPS = 30
 DROP_R = 0.0073
 DROP_MASS = 0.100 / N_DROPS  # kg: 100 g of water
@@ -77,10 +77,10 @@ SIDE_MINUS_Y = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 TIP = np.radians(70)
 TILTS = tuple(np.radians(a) for a in (80, 90, 100, 110, 120, 130))
 TIP_PACE = 0.15  # speed_scale of the pour steps: 10 degrees in 0.5-0.9 s
-LIP_GAP = 0.02  # m from the target's rim up to the source's lip while pouring
+LIP_GAP = 0.012  # m from the target's rim up to the source's lip while pouring
 # The lip this far short of the target's centre (towards the source): the stream leaves
 # it moving on, about 1-2 cm further by the time it reaches the rim.
-AIM_BACK = 0.025
+AIM_BACK = 0.0225
 SQUEEZE = 0.8  # s to wait, still, for the fingers to close (see bowl_open)
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -125,6 +125,10 @@ class WaterPour(Task):
     group = 1
     description = "right pours 100 ml (60 particles) from a glass into one the left holds"
     tracked_bodies = ("source", "target")
+    # Two grasps, a carry and a pour in ten steps take an expert 17-20 s and a novice
+    # 25-35 s (a slower hand, and the careful steps slower still): 30 s would cut
+    # novices off mid-pour before physics decided anything.
+    time_limit = 45.0
 
     def add_objects(self, spec: mujoco.MjSpec, scene: SceneConfig) -> None:
         """Two hollow glasses, grip sites, and the water (in the source once placed)."""
@@ -236,18 +240,19 @@ class WaterPour(Task):
             )
             before = angle
         # Up clear of the target's rim, then back up in steps drawing back towards the
-        # right arm (a 130-degree turn in one step would whip the wrist round: the
-        # operator times a step by the hand's travel, 4 cm each here).
+        # right arm, the hand 11-12 cm over the target's rim (the glass turns about the
+        # pads, its floor swinging down as it comes upright). A 130-degree turn in one
+        # step would whip the wrist round: the operator times a step by the hand's travel.
         right.append(
             Waypoint(lambda s: s["right_tcp"] + 0.05 * UP, 1.0, rot=right[-1].rot, track=False)
         )
-        for angle in (np.radians(85), np.radians(40), 0.0):
+        for angle, back, up in ((85, 0.06, 0.12), (40, 0.10, 0.12), (0, 0.13, 0.11)):
             right.append(
                 Waypoint(
-                    lambda s: s["right_tcp"] + np.array([0.0, -0.04, 0.01]),
+                    _at("target_mouth", (0.0, -back, up)),
                     1.0,
-                    rot=pour_rotation(angle) @ SIDE_Y,
-                    speed_scale=0.4,
+                    rot=pour_rotation(np.radians(angle)) @ SIDE_Y,
+                    speed_scale=0.5,
                     track=False,
                     dwell=0.2,
                 )
