@@ -22,6 +22,9 @@ from teleguide.robot.leader import LeaderConfig, LeaderHandles, add_leader
 WORLD_BIT, LEFT_BIT, RIGHT_BIT = 1, 2, 4
 # Bits 8 and up are the tasks' own, reserved here so that no two tasks share one:
 SEAT_BIT = 8  # bowl_open: lid plates on invisible seats at the bowls' rims
+# water_pour: water particles and the glasses' walls and floors they meet; the arms meet
+# each glass through one smooth outer skin instead of its wall boxes.
+WATER_BIT = 16
 ARM_BITS = {"left": (LEFT_BIT, WORLD_BIT | RIGHT_BIT), "right": (RIGHT_BIT, WORLD_BIT | LEFT_BIT)}
 
 HOME_Q = XARM7_HOME

@@ -22,13 +22,23 @@ from functools import cache
 import mujoco
 import numpy as np
 
-from teleguide.sim.tasks.base import OBJECT_CONAFFINITY, OBJECT_CONTYPE
+from teleguide.sim.scene import LEFT_BIT, RIGHT_BIT, WATER_BIT, WORLD_BIT
 
 WATER_RGBA = [0.35, 0.6, 0.95, 0.8]
 # Higher than any object geom's, so that a particle's condim 1 (no friction) wins every
 # contact it has: MuJoCo otherwise takes the larger condim and friction of the two.
 PARTICLE_PRIORITY = 2
 PUDDLE_FRICTION = 0.8  # a wet sphere on the table: stops where it lands (assumed)
+# Who meets whom (contype, conaffinity). Particles meet each other, the glasses' walls
+# and floors, and the arms (not the table: explicit pairs do that). Walls meet particles
+# and the other glass's walls, not the arms: the arms meet a glass by its skin, one
+# smooth cylinder over the wall boxes, which nothing else meets. Pads on twelve wall
+# boxes made 20-30 contacts (80-120 solver rows) per grasp; on the skin, a few. Floors
+# meet the table, the arms and the particles.
+PARTICLE_BITS = (WATER_BIT, WATER_BIT | LEFT_BIT | RIGHT_BIT)
+WALL_BITS = (WATER_BIT, WATER_BIT)
+SKIN_BITS = (0, LEFT_BIT | RIGHT_BIT)
+FLOOR_BITS = (WORLD_BIT | WATER_BIT, WORLD_BIT | LEFT_BIT | RIGHT_BIT | WATER_BIT)
 
 
 @dataclass(frozen=True)
@@ -75,8 +85,6 @@ def add_cup(
     wall_vol = n * 2 * side * shape.wall * wall_h
     density = shape.mass / (floor_vol + wall_vol)
     common = dict(
-        contype=OBJECT_CONTYPE,
-        conaffinity=OBJECT_CONAFFINITY,
         condim=3,
         rgba=rgba,
         # Glass barely gives: its stiff contacts dominate the mix (solmix), so that pads
@@ -93,6 +101,8 @@ def add_cup(
         mass=density * floor_vol,
         friction=[table_friction, 0.01, 0.001],
         priority=1,
+        contype=FLOOR_BITS[0],
+        conaffinity=FLOOR_BITS[1],
         **common,
     )
     r = shape.radius - shape.wall / 2
@@ -107,8 +117,21 @@ def add_cup(
             size=[shape.wall / 2, side * 1.05, wall_h / 2],
             mass=density * wall_vol / n,
             friction=[friction, 0.01, 0.001],
+            contype=WALL_BITS[0],
+            conaffinity=WALL_BITS[1],
             **common,
         )
+    body.add_geom(  # the skin the arms feel: massless, invisible, a true cylinder
+        name=f"{name}_skin",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        pos=[0, 0, shape.floor + wall_h / 2],
+        size=[shape.radius, wall_h / 2, 0],
+        mass=0.0,
+        friction=[friction, 0.01, 0.001],
+        contype=SKIN_BITS[0],
+        conaffinity=SKIN_BITS[1],
+        **{**common, "rgba": [0, 0, 0, 0]},
+    )
     body.add_site(name=f"{name}_mouth", pos=[0, 0, shape.height])
     return body
 
@@ -131,8 +154,8 @@ def add_particles(
             size=[radius, 0, 0],
             mass=mass,
             rgba=WATER_RGBA,
-            contype=OBJECT_CONTYPE,
-            conaffinity=OBJECT_CONAFFINITY,
+            contype=PARTICLE_BITS[0],
+            conaffinity=PARTICLE_BITS[1],
             condim=1,
             priority=PARTICLE_PRIORITY,
             # Water is nearly incompressible: stiff contacts (the shortest time constant

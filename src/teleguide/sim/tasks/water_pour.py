@@ -49,8 +49,8 @@ from teleguide.sim.tasks.base import Task, TaskState, set_free_pose, site_positi
 from teleguide.sim.tasks.water import CupShape, add_cup, add_particles, settled_heap
 
 Target = Callable[[dict[str, np.ndarray]], np.ndarray]
-SOURCE = CupShape(radius=0.040, height=0.075, wall=0.004, floor=0.005, mass=0.20)
-TARGET = CupShape(radius=0.0325, height=0.095, wall=0.004, floor=0.005, mass=0.19)
+SOURCE = CupShape(radius=0.040, height=0.065, wall=0.004, floor=0.005, mass=0.20)
+TARGET = CupShape(radius=0.030, height=0.095, wall=0.004, floor=0.005, mass=0.19)
 N_DROPS = 30
 DROP_R = 0.0073
 DROP_MASS = 0.100 / N_DROPS  # kg: 100 g of water
@@ -75,12 +75,12 @@ SIDE_MINUS_Y = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 # degrees: particles a seventh of the glass across heap steeply); then 10 degrees at a
 # time, slowly, as a person tips a glass a little more each time the stream thins.
 TIP = np.radians(70)
-TILTS = tuple(np.radians(a) for a in (80, 90, 100, 110, 120, 130))
+TILTS = tuple(np.radians(a) for a in (80, 85, 90, 95, 100, 110, 120, 130))
 TIP_PACE = 0.15  # speed_scale of the pour steps: 10 degrees in 0.5-0.9 s
 LIP_GAP = 0.012  # m from the target's rim up to the source's lip while pouring
 # The lip this far short of the target's centre (towards the source): the stream leaves
 # it moving on, about 1-2 cm further by the time it reaches the rim.
-AIM_BACK = 0.0225
+AIM_BACK = 0.017
 SQUEEZE = 0.8  # s to wait, still, for the fingers to close (see bowl_open)
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -239,24 +239,6 @@ class WaterPour(Task):
                 )
             )
             before = angle
-        # Up clear of the target's rim, then back up in steps drawing back towards the
-        # right arm, the hand 11-12 cm over the target's rim (the glass turns about the
-        # pads, its floor swinging down as it comes upright). A 130-degree turn in one
-        # step would whip the wrist round: the operator times a step by the hand's travel.
-        right.append(
-            Waypoint(lambda s: s["right_tcp"] + 0.05 * UP, 1.0, rot=right[-1].rot, track=False)
-        )
-        for angle, back, up in ((85, 0.06, 0.12), (40, 0.10, 0.12), (0, 0.13, 0.11)):
-            right.append(
-                Waypoint(
-                    _at("target_mouth", (0.0, -back, up)),
-                    1.0,
-                    rot=pour_rotation(np.radians(angle)) @ SIDE_Y,
-                    speed_scale=0.5,
-                    track=False,
-                    dwell=0.2,
-                )
-            )
         at_target = _at("target_grip")
         left = [
             Waypoint(_at("target_grip", (0, 0.10, 0)), 0.0, rot=SIDE_MINUS_Y),
@@ -313,10 +295,13 @@ class WaterPour(Task):
         shares = self.water(model, data)
         if shares["spilled"] > SPILLED_MAX:
             return TaskState(False, "water_spilled")
+        # The pour is over when no water is still on its way: every particle is in one
+        # of the glasses or has landed.
+        settled = shares["in_source"] + shares["in_target"] + shares["spilled"] > 0.999
         done = (
             shares["in_target"] >= IN_TARGET_MIN
+            and settled
             and tilt(data, self._target) < 0.3
-            and source_tilt < 0.5
         )
         if not done:
             self._since = None
