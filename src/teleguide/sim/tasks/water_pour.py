@@ -50,7 +50,7 @@ from teleguide.sim.tasks.water import CupShape, add_cup, add_particles, settled_
 
 Target = Callable[[dict[str, np.ndarray]], np.ndarray]
 SOURCE = CupShape(radius=0.040, height=0.065, wall=0.004, floor=0.005, mass=0.20)
-TARGET = CupShape(radius=0.030, height=0.095, wall=0.004, floor=0.005, mass=0.19)
+TARGET = CupShape(radius=0.0275, height=0.10, wall=0.004, floor=0.005, mass=0.19)
 N_DROPS = 30
 DROP_R = 0.0073
 DROP_MASS = 0.100 / N_DROPS  # kg: 100 g of water
@@ -80,7 +80,7 @@ TIP_PACE = 0.15  # speed_scale of the pour steps: 10 degrees in 0.5-0.9 s
 LIP_GAP = 0.012  # m from the target's rim up to the source's lip while pouring
 # The lip this far short of the target's centre (towards the source): the stream leaves
 # it moving on, about 1-2 cm further by the time it reaches the rim.
-AIM_BACK = 0.017
+AIM_BACK = 0.0145
 SQUEEZE = 0.8  # s to wait, still, for the fingers to close (see bowl_open)
 UP = np.array([0.0, 0.0, 1.0])
 
