@@ -72,9 +72,9 @@ def add_cup(
     rgba,
     free: bool = True,
 ) -> mujoco.MjsBody:
-    """A cup body (free unless ``free`` is False): floor disc (priority 1: its friction on the table is its own,
-    not the table's larger 0.8) and wall boxes, flats facing +-x (so that the width
-    across the closing pads is the width across flats). Mass spread by volume."""
+    """A cup body (free unless ``free`` is False): a floor disc (priority 1: its friction
+    on the table is its own, not the table's larger 0.8), wall boxes for the water and a
+    skin for the arms (see the bits above). Mass spread over floor and walls by volume."""
     body = spec.worldbody.add_body(name=name, pos=list(pos))
     if free:
         body.add_freejoint()

@@ -1,39 +1,47 @@
 """Water pouring: the right hand lifts a glass holding 100 ml of water and pours it into
-a second glass that the left hand holds still on the table.
+a slim glass that the left hand holds still on the table.
 
-Why two hands: the pour is made with the source's lip a couple of centimetres over the
-target's rim (a longer fall scatters the stream), so a lip misjudged low, or the source
-swung across, meets the target's rim; a 9.5 cm tumbler goes over to a sideways push of
-under 1 N at its rim, and the push itself comes from a stiff arm. People steady the
-glass they pour into; the left pinches it by its side from the left arm's side, the side
-away from the pour, until the pour is over.
+Why two hands: the pour is made with the source's lip about a centimetre over the
+target's rim (a longer fall scatters the stream), so the source's glass works close to
+the target's; a slim 10 cm glass of 180 g goes over to a sideways push of 0.5 N at its
+rim. People steady the glass they pour into: the left pinches it by its side, from the
+side away from the pour, until the pour is over.
 
 The glasses and the water (assumptions where no source is named):
 
 - Source: a 200 ml glass tumbler, 8 cm across and 6.5 cm high (4 mm walls, 5 mm floor:
-  244 ml brimful, 200 ml 1 cm under the rim), 180 g (tumblers of this size are sold at
-  150-250 g). A 12-sided wall, flats facing the pads: 80 mm across flats in a gripper
-  that opens 85 mm, so fingers misjudged by more than 2.5 mm across it meet the glass as
-  they come in and push it.
-- Target: a glass tumbler 7 cm across and 9.5 cm high (257 ml brimful), 190 g.
-- Water: 100 ml as 60 particles of 1.67 ml and 1.67 g each, spheres of 6 mm radius
-  (settled in the source they stand 2.2-2.5 cm deep, the level 90-100 ml stands at);
-  see :mod:`teleguide.sim.tasks.water` for what they model and what they do not.
+  244 ml brimful, 200 ml 1 cm under the rim), 200 g (tumblers of this size are sold at
+  150-250 g; 82 cm^3 of 2.5 g/cm^3 glass). The pads grip it 6 cm up (the arm's wrist,
+  4.5 cm round the tool axis, then clears the table by 1.5 cm): 80 mm across in a
+  gripper that opens 85 mm, so fingers misjudged by more than 2.5 mm across it meet the
+  glass as they come in and push it aside.
+- Target: a slim glass 5.5 cm across and 10 cm high (165 ml brimful), 180 g.
+- Water: 100 ml as 30 particles of 3.33 ml and 3.33 g each, spheres of 7.3 mm radius
+  (settled in the source they stand as deep as 104 ml would); see
+  :mod:`teleguide.sim.tasks.water` for what they model and what they do not.
+- Walls: twelve 4 mm boxes per glass, which the water meets, under one smooth cylinder
+  skin that the arms meet (fewer contacts; a collision bit reserved in ``sim/scene``).
 - Friction: glass on the (wooden or laminate) table 0.4, by the floor disc's contact
   priority (glass on wood runs 0.2-0.5 in handbook tables); glass on the arms' metal
-  0.4; the rubber pads keep their own 1.2 (dry: wet glass would slip sooner).
+  0.4; the rubber pads keep their own 1.2 (dry glass).
 
-Measured as shares of the 60 particles: success is 80 ml or more (48 particles) in the
-target and at most 10 ml (6 particles) spilled (outside both glasses, down on the table
-or the floor), the target upright and the source tilted back up (the pour over), for
-0.5 s. A particle in the air is neither: it has not landed yet.
+Measured in particles: success is 24 or more (80 ml) in the target and at most 3
+(10 ml) spilled (outside both glasses and down on the table or the floor), the target
+upright, and every particle in a glass or landed (none still on its way), for 0.5 s.
 
-What goes wrong, from physics and the operator only: a pad misjudged across the source
-pushes it as it comes in (sloshing, or tipping it, water and all); a grasp high or off
-centre lets the glass turn in the pads as it tilts; a lip misjudged far or near pours
-onto the target's rim and the table; a tilt carried on too quickly flings the stream
-past the far rim; a lip too low knocks the target, and a left pinch misjudged across
-the target pushes it over before the pour begins.
+The pour: the wrist pitches about the pads' closing axis, the rim towards the target;
+to 70 degrees in one move with the lip brought over the target, then 5 degrees at a
+time through 80-100 (where these particles leave: a sphere must rise a radius over the
+lip before it rolls out, so they hold on longer than water, then go together) and 10
+degrees at a time to 130, slowly, as a person tips a glass a little more each time the
+stream thins. The lip is aimed 2 cm short of the target's centre: the stream leaves it
+moving on, and lands mid-glass.
+
+What goes wrong, from physics and the operator only: a lip misjudged across the pour
+puts the stream on the target's rim and the left's fingers, which scatter it beside
+the glass; a pour tipped on briskly throws the last of the water past the far rim; a
+pinch on the target misjudged low presses it into the table until the arm's collision
+detection stops it; fingers misjudged across the source push it as they come in.
 """
 
 from __future__ import annotations
@@ -50,7 +58,7 @@ from teleguide.sim.tasks.water import CupShape, add_cup, add_particles, settled_
 
 Target = Callable[[dict[str, np.ndarray]], np.ndarray]
 SOURCE = CupShape(radius=0.040, height=0.065, wall=0.004, floor=0.005, mass=0.20)
-TARGET = CupShape(radius=0.0275, height=0.10, wall=0.004, floor=0.005, mass=0.19)
+TARGET = CupShape(radius=0.0275, height=0.10, wall=0.004, floor=0.005, mass=0.18)
 N_DROPS = 30
 DROP_R = 0.0073
 DROP_MASS = 0.100 / N_DROPS  # kg: 100 g of water
@@ -60,10 +68,11 @@ IN_TARGET_MIN = 0.8
 SPILLED_MAX = 0.1
 SPILL_Z = 0.03  # m over the table: a particle outside both glasses this low has landed
 # Where the glasses stand (nominal centres): side by side across the table, the source
-# towards the right arm, 15 cm apart (7 cm of table between them).
+# towards the right arm, 15 cm apart (8 cm of table between them).
 SOURCE_XY = np.array([0.42, -0.09])
 TARGET_XY = np.array([0.42, 0.06])
-# The pads pinch the source this high: the gripper's 7 cm body clears the table by 1 cm.
+# The pads pinch the glasses this high: the wrist (4.5 cm round the tool axis) and the
+# gripper's 7 cm body clear the table by 1.5-2 cm.
 GRIP_Z = 0.060
 TARGET_GRIP_Z = 0.065
 # Tool rotations in an arm's base frame. Right: pointing along +y (towards the left arm),
@@ -71,16 +80,16 @@ TARGET_GRIP_Z = 0.065
 SIDE_Y = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 SIDE_MINUS_Y = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 # The pour: the wrist pitches forward about the pads' closing axis (x), the rim towards
-# +y, over the target. The first step brings the water to the lip (it reaches it near 80
-# degrees: particles a seventh of the glass across heap steeply); then 10 degrees at a
-# time, slowly, as a person tips a glass a little more each time the stream thins.
+# +y, over the target (see the module's docstring). Ten degrees at a time through the
+# range where the water leaves threw it in one flood past the far rim (4 of 10 experts
+# spilled); five at a time lets it out in a few smaller slides (0 of 10).
 TIP = np.radians(70)
 TILTS = tuple(np.radians(a) for a in (80, 85, 90, 95, 100, 110, 120, 130))
-TIP_PACE = 0.15  # speed_scale of the pour steps: 10 degrees in 0.5-0.9 s
+TIP_PACE = 0.15  # speed_scale of the pour steps: 5-10 degrees in about 0.3-0.9 s
 LIP_GAP = 0.012  # m from the target's rim up to the source's lip while pouring
-# The lip this far short of the target's centre (towards the source): the stream leaves
-# it moving on, about 1-2 cm further by the time it reaches the rim.
-AIM_BACK = 0.0145
+# The lip this far short of the target's centre (towards the source), 3.5 mm inside its
+# near wall: the stream leaves it moving on, and lands 2-4 cm further.
+AIM_BACK = 0.020
 SQUEEZE = 0.8  # s to wait, still, for the fingers to close (see bowl_open)
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -125,27 +134,23 @@ class WaterPour(Task):
     group = 1
     description = "right pours 100 ml (60 particles) from a glass into one the left holds"
     tracked_bodies = ("source", "target")
-    # Two grasps, a carry and a pour in ten steps take an expert 17-20 s and a novice
-    # 25-35 s (a slower hand, and the careful steps slower still): 30 s would cut
-    # novices off mid-pour before physics decided anything.
-    time_limit = 45.0
+    # Two grasps, a carry and a pour in eleven steps take an expert 10-13 s and a novice
+    # 15-25 s (a slower hand, and the careful steps slower still); a re-grasp adds 5-8 s,
+    # which 30 s would cut off before physics decided anything.
+    time_limit = 40.0
 
     def add_objects(self, spec: mujoco.MjSpec, scene: SceneConfig) -> None:
         """Two hollow glasses, grip sites, and the water (in the source once placed)."""
         h = scene.table_height
         clear = [0.85, 0.9, 0.92, 0.6]
-        source = add_cup(
-            spec, "source", [*SOURCE_XY, h], SOURCE, GLASS, GLASS_ON_TABLE, clear
-        )
+        source = add_cup(spec, "source", [*SOURCE_XY, h], SOURCE, GLASS, GLASS_ON_TABLE, clear)
         source.add_site(name="source_grip", pos=[0, 0, GRIP_Z])
-        target = add_cup(
-            spec, "target", [*TARGET_XY, h], TARGET, GLASS, GLASS_ON_TABLE, clear
-        )
+        target = add_cup(spec, "target", [*TARGET_XY, h], TARGET, GLASS, GLASS_ON_TABLE, clear)
         target.add_site(name="target_grip", pos=[0, 0, TARGET_GRIP_Z])
         # The water where it stands at rest in the source at its nominal place: slide
         # joints measure from there, so the home keyframe has it settled, not heaped up.
         heap = settled_heap(SOURCE, N_DROPS, DROP_R, DROP_MASS)
-        add_particles(spec, heap + [*SOURCE_XY, h], DROP_R, DROP_MASS)
+        add_particles(spec, heap + np.array([*SOURCE_XY, h]), DROP_R, DROP_MASS)
 
     def randomize(self, model, data, rng) -> None:
         """Each glass within +-2 cm of its place (the source turned by up to 0.1 rad: its
@@ -178,9 +183,7 @@ class WaterPour(Task):
 
     def objects(self, model, data) -> dict[str, np.ndarray]:
         """Grip points and mouth centres of both glasses."""
-        return site_positions(
-            data, ("source_grip", "source_mouth", "target_grip", "target_mouth")
-        )
+        return site_positions(data, ("source_grip", "source_mouth", "target_grip", "target_mouth"))
 
     def script(self) -> dict[str, list[Waypoint]]:
         """Left: beside the target, in, pinch, hold until the source is back upright.
@@ -298,11 +301,7 @@ class WaterPour(Task):
         # The pour is over when no water is still on its way: every particle is in one
         # of the glasses or has landed.
         settled = shares["in_source"] + shares["in_target"] + shares["spilled"] > 0.999
-        done = (
-            shares["in_target"] >= IN_TARGET_MIN
-            and settled
-            and tilt(data, self._target) < 0.3
-        )
+        done = shares["in_target"] >= IN_TARGET_MIN and settled and tilt(data, self._target) < 0.3
         if not done:
             self._since = None
             return TaskState(False, None)
@@ -330,4 +329,6 @@ def _touched(model: mujoco.MjModel, data: mujoco.MjData, fingers: np.ndarray, bo
         return False
     bodies = model.geom_bodyid[data.contact.geom[:n]]
     hit = bodies == body
-    return bool((hit[:, 0] & fingers[bodies[:, 1]]).any() or (hit[:, 1] & fingers[bodies[:, 0]]).any())
+    return bool(
+        (hit[:, 0] & fingers[bodies[:, 1]]).any() or (hit[:, 1] & fingers[bodies[:, 0]]).any()
+    )
