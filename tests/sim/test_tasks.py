@@ -21,7 +21,15 @@ def _world(name, seed):
 
 def test_registry_lists_the_tasks_with_descriptions():
     listed = list_tasks()
-    expected = {"cup_handover", "pen_uncap", "box_open", "peg_insert", "spoon_grasp", "bowl_open"}
+    expected = {
+        "cup_handover",
+        "pen_uncap",
+        "box_open",
+        "peg_insert",
+        "spoon_grasp",
+        "bowl_open",
+        "water_pour",
+    }
     assert set(listed) >= expected
     assert all(len(text) > 20 for text in listed.values())
     with pytest.raises(KeyError, match="unknown task"):

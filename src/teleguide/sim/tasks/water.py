@@ -52,6 +52,14 @@ class CupShape:
     mass: float
     segments: int = 12
 
+    def __post_init__(self) -> None:
+        if min(self.radius, self.height, self.wall, self.floor, self.mass) <= 0:
+            raise ValueError(f"a cup's sizes and mass must be positive: {self}")
+        if self.wall >= self.radius or self.floor >= self.height:
+            raise ValueError(f"a cup's wall and floor must leave room inside: {self}")
+        if self.segments < 6:
+            raise ValueError(f"a cup's wall needs 6 or more segments: {self}")
+
     @property
     def inner_radius(self) -> float:
         return self.radius - self.wall
