@@ -34,8 +34,8 @@ to 70 degrees in one move with the lip brought over the target, then 5 degrees a
 time through 80-100 (where these particles leave: a sphere must rise a radius over the
 lip before it rolls out, so they hold on longer than water, then go together) and 10
 degrees at a time to 130, slowly, as a person tips a glass a little more each time the
-stream thins. The lip is aimed 2 cm short of the target's centre: the stream leaves it
-moving on, and lands mid-glass.
+stream thins. The lip is aimed 8 mm over the rim, just inside the near wall: the stream
+leaves it moving on, and lands mid-glass.
 
 What goes wrong, from physics and the operator only: a lip misjudged across the pour
 puts the stream on the target's rim and the left's fingers, which scatter it beside
@@ -86,10 +86,14 @@ SIDE_MINUS_Y = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 TIP = np.radians(70)
 TILTS = tuple(np.radians(a) for a in (80, 85, 90, 95, 100, 110, 120, 130))
 TIP_PACE = 0.15  # speed_scale of the pour steps: 5-10 degrees in about 0.3-0.9 s
-LIP_GAP = 0.012  # m from the target's rim up to the source's lip while pouring
-# The lip this far short of the target's centre (towards the source), 3.5 mm inside its
-# near wall: the stream leaves it moving on, and lands 2-4 cm further.
-AIM_BACK = 0.020
+# m from the target's rim up to the source's lip while pouring: as close as a careful
+# person pours (a longer fall throws the stream about; 12 mm let 20% of novices fail,
+# against 25-75% wanted, with the same causes).
+LIP_GAP = 0.008
+# The lip this far short of the target's centre (towards the source), just inside its
+# near wall (1.5 mm), as people pour over the near rim: the stream leaves it moving on
+# and lands 2-4 cm further (aimed at the centre, experts threw it over the far rim).
+AIM_BACK = 0.022
 SQUEEZE = 0.8  # s to wait, still, for the fingers to close (see bowl_open)
 UP = np.array([0.0, 0.0, 1.0])
 
