@@ -153,12 +153,12 @@ def test_a_source_knocked_over_spills_its_water_by_physics():
     water runs out onto the table, and the task says why it failed."""
     task, model, data = _world(seed=3)
     source = model.body("source").id
-    # A sideways shove at its rim for 40 ms, as a hand sweeping into it would give.
+    # A sideways shove at its rim for 80 ms, as a hand sweeping into it would give.
     rim = np.array([0.0, 0.0, SOURCE.height])
     causes = set()
     for i in range(1500):
         data.qfrc_applied[:] = 0.0
-        if i < 20:
+        if i < 40:
             mujoco.mj_applyFT(
                 model, data, np.array([0.0, 8.0, 0.0]), np.zeros(3),
                 data.xpos[source] + rim, source, data.qfrc_applied,
@@ -166,7 +166,7 @@ def test_a_source_knocked_over_spills_its_water_by_physics():
         mujoco.mj_step(model, data)
         causes.add(task.evaluate(model, data).failure)
     assert "source_knocked_over" in causes
-    assert task.water(model, data)["in_source"] < 0.7  # it ran out
+    assert task.water(model, data)["spilled"] > 0.5  # it ran out onto the table
 
 
 def test_the_platform_with_water_steps_cleanly_and_keeps_every_particle_in_the_world():
