@@ -136,7 +136,7 @@ class WaterPour(Task):
 
     name = "water_pour"
     group = 1
-    description = "right pours 100 ml (60 particles) from a glass into one the left holds"
+    description = "right pours 100 ml (30 particles) from a glass into one the left holds"
     tracked_bodies = ("source", "target")
     # Two grasps, a carry and a pour in eleven steps take an expert 10-13 s and a novice
     # 15-25 s (a slower hand, and the careful steps slower still); a re-grasp adds 5-8 s,
@@ -157,8 +157,9 @@ class WaterPour(Task):
         add_particles(spec, heap + np.array([*SOURCE_XY, h]), DROP_R, DROP_MASS)
 
     def randomize(self, model, data, rng) -> None:
-        """Each glass within +-2 cm of its place (the source turned by up to 0.1 rad: its
-        width across the pads grows by 0.1 mm), the water settled in the source."""
+        """Each glass within +-2 cm of its place, turned about its axis (the skin the pads
+        meet is round, so a turn changes only where the water's wall boxes stand), the
+        water settled in the source (the same heap, turned and moved with it)."""
         z = self.scene.table_height + 0.0005
         source_xy = SOURCE_XY + rng.uniform(-0.02, 0.02, 2)
         target_xy = TARGET_XY + rng.uniform(-0.02, 0.02, 2)
@@ -190,10 +191,11 @@ class WaterPour(Task):
         return site_positions(data, ("source_grip", "source_mouth", "target_grip", "target_mouth"))
 
     def script(self) -> dict[str, list[Waypoint]]:
-        """Left: beside the target, in, pinch, hold until the source is back upright.
-        Right: behind the source, in, pinch, lift 10 cm; once the target is held, carry
-        the source up beside it, tilt in three steps with the lip over the target, hold
-        while it drains, tilt back and draw back."""
+        """Left: beside the target, in, pinch, and hold until the pour is over. Right:
+        behind the source, in, pinch, lift 13 cm; once the target is held, carry the
+        source up short of it, tip it to 70 degrees bringing the lip over the target's
+        near rim, then on in 5- and 10-degree steps to 130, each re-aimed at the rim as
+        seen, and hold while it drains (the episode ends when the water has settled)."""
         table_z = self.scene.table_height
         at_grip = _at("source_grip")
 
