@@ -4,10 +4,12 @@ MuJoCo has no fluid. Water here is a few dozen small spheres that translate but 
 turn (three slide joints each: with no friction between them a spin could never be
 started or felt, and three degrees of freedom cost half of six). Against each other,
 the cups and the arms they are frictionless, condim 1, a single normal row per contact:
-the cheapest contact MuJoCo has, and what makes a heap of them flow out of a tilted cup
-as a stream and level off in the cup it lands in. What they do not model: surface
-tension (a real stream holds together and clings to the lip), sloshing waves, splashing
-droplets, and a level surface finer than one particle.
+the cheapest contact MuJoCo has, and what makes a heap of them run out of a tilted cup
+and level off in the cup it lands in. What they do not model: surface tension (a real
+stream holds together and clings to the lip), sloshing waves, splashing droplets, and a
+level surface finer than one particle (a sphere must rise a radius over the lip before
+it rolls out, so a few dozen of them stay in longer than water and then leave in a few
+slides rather than a steady stream).
 
 On the table and the floor they meet sliding friction through explicit contact pairs
 (water that lands on a table stays as a puddle; a frictionless sphere would slide away
@@ -201,7 +203,7 @@ def settled_heap(shape: CupShape, count: int, radius: float, mass: float) -> np.
     model = spec.compile()
     data = mujoco.MjData(model)
     # Drop them in from a loose column inside the cup: rings of particles, layer on
-    # layer, each layer turned by half a step, a little jitter to break symmetry.
+    # layer, each layer turned a little, a little jitter to break symmetry.
     rng = np.random.default_rng(0)
     inner = shape.inner_radius - radius
     start = np.zeros((count, 3))
