@@ -289,7 +289,8 @@ class WaterPour(Task):
         return super().feature_names() + shares + [f"water.{a}" for a in "xyz"]
 
     def evaluate(self, model, data) -> TaskState:
-        """Success: the shares above, target upright, source back up, for 0.5 s.
+        """Success: the shares above, nothing still in the air, the target upright, for
+        0.5 s (the source may still be tipped over it: the script does not tilt it back).
         Failures, physical cause first: the target tipped; the source knocked over on the
         table, or lost from the hand; then water spilled beyond the share."""
         if tilt(data, self._target) > 0.6:
