@@ -29,6 +29,7 @@ def test_registry_lists_the_tasks_with_descriptions():
         "spoon_grasp",
         "bowl_open",
         "water_pour",
+        "soybean_scoop",
     }
     assert set(listed) >= expected
     assert all(len(text) > 20 for text in listed.values())

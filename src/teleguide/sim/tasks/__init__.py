@@ -13,6 +13,7 @@ from teleguide.sim.tasks.base import Task
 from teleguide.sim.tasks.bowl_open import BowlOpen
 from teleguide.sim.tasks.box_open import BoxOpen
 from teleguide.sim.tasks.cup_handover import CupHandover
+from teleguide.sim.tasks.granular_scoop import SoybeanScoop
 from teleguide.sim.tasks.peg_insert import PegInsert
 from teleguide.sim.tasks.pen_uncap import PenUncap
 from teleguide.sim.tasks.spoon_grasp import SpoonGrasp
@@ -20,7 +21,16 @@ from teleguide.sim.tasks.water_pour import WaterPour
 
 TASKS: dict[str, type[Task]] = {
     cls.name: cls
-    for cls in (CupHandover, PenUncap, BoxOpen, PegInsert, SpoonGrasp, BowlOpen, WaterPour)
+    for cls in (
+        CupHandover,
+        PenUncap,
+        BoxOpen,
+        PegInsert,
+        SpoonGrasp,
+        BowlOpen,
+        WaterPour,
+        SoybeanScoop,
+    )
 }
 
 
