@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import assert_finite_state, task_world, warnings_raised
+from conftest import task_world
 from teleguide.sim.tasks import TASKS, get_task
 from teleguide.sim.tasks import granular_parts as parts
 from teleguide.sim.tasks.base import set_free_pose
@@ -174,29 +174,3 @@ def test_a_spoon_tipped_nose_down_spills_over_its_open_front_and_nose_up_does_no
     granule = get_task("soybean_scoop").granule
     assert _spoon_in_the_air(granule, -0.25, 4) == 4  # against the back rim
     assert _spoon_in_the_air(granule, 0.4, 4) == 0  # out over the front edge
-
-
-def test_the_whole_platform_steps_without_losing_a_grain():
-    """The Menagerie-style test of test_tasks, also for the grains and the rest."""
-    from teleguide.sim.backend import PlatformConfig, SimPlatform, make_sim_session
-    from teleguide.sim.scene import build_follower_scene
-
-    task = get_task("soybean_scoop")
-    follower = build_follower_scene(task.scene, add_objects=task.add_objects)
-    platform = SimPlatform(PlatformConfig(scene=task.scene), follower_scene=follower)
-    task.randomize(platform.model, platform.data, np.random.default_rng(2))
-    mujoco.mj_forward(platform.model, platform.data)
-    _, session = make_sim_session("factr", platform=platform)
-    rng = np.random.default_rng(3)
-    torques = np.zeros((2, 7))
-    for tick in range(1500):
-        if tick % 50 == 0:
-            torques = rng.uniform(-3.0, 3.0, torques.shape)
-            session.teleop.set_hand_torques(torques, rng.uniform(-1.0, 1.0, 2))
-        session.tick()
-    assert warnings_raised(platform.data) == {}
-    assert_finite_state(platform.data)
-    bodies = [*(f"grain{k}" for k in range(task.granule.count)), "spoon_rest"]
-    for body in bodies:
-        x, y, z = platform.data.body(body).xpos
-        assert abs(x) < 2.0 and abs(y) < 2.0 and -0.05 < z < 2.0, (body, x, y, z)

@@ -136,6 +136,8 @@ def test_the_whole_platform_steps_under_random_leader_torques(name):
     for data in (platform.data, platform.leader_data):
         assert warnings_raised(data) == {}
         assert_finite_state(data)
-    for body in task.tracked_bodies:
-        x, y, z = platform.data.body(body).xpos
-        assert abs(x) < 2.0 and abs(y) < 2.0 and -0.05 < z < 2.0, (body, x, y, z)
+    # Every body, not only the tracked ones: particles, grains and rests too.
+    for body in range(1, platform.model.nbody):
+        x, y, z = platform.data.xpos[body]
+        name = platform.model.body(body).name
+        assert abs(x) < 2.0 and abs(y) < 2.0 and -0.05 < z < 2.0, (name, x, y, z)

@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from conftest import assert_finite_state, task_world, warnings_raised
+from conftest import task_world
 from teleguide.sim.tasks.base import set_free_pose
 from teleguide.sim.tasks.water import CupShape
 from teleguide.sim.tasks.water_pour import (
@@ -167,30 +167,3 @@ def test_a_source_knocked_over_spills_its_water_by_physics():
         causes.add(task.evaluate(model, data).failure)
     assert "source_knocked_over" in causes
     assert task.water(model, data)["spilled"] > 0.5  # it ran out onto the table
-
-
-def test_the_platform_with_water_steps_cleanly_and_keeps_every_particle_in_the_world():
-    """The Menagerie-style whole-platform test of test_tasks.py, extended to the
-    particles: leaders pushed about by random hand torques for 3 s."""
-    from teleguide.sim.backend import PlatformConfig, SimPlatform, make_sim_session
-    from teleguide.sim.scene import build_follower_scene
-    from teleguide.sim.tasks import get_task
-
-    task = get_task("water_pour")
-    follower = build_follower_scene(task.scene, add_objects=task.add_objects)
-    platform = SimPlatform(PlatformConfig(scene=task.scene), follower_scene=follower)
-    task.randomize(platform.model, platform.data, np.random.default_rng(2))
-    mujoco.mj_forward(platform.model, platform.data)
-    _, session = make_sim_session("factr", platform=platform)
-    rng = np.random.default_rng(3)
-    torques = np.zeros((2, 7))
-    for tick in range(1500):
-        if tick % 50 == 0:
-            torques = rng.uniform(-3.0, 3.0, torques.shape)
-            session.teleop.set_hand_torques(torques, rng.uniform(-1.0, 1.0, 2))
-        session.tick()
-    assert warnings_raised(platform.data) == {}
-    assert_finite_state(platform.data)
-    drops = platform.data.xpos[_drops(platform.model)]
-    assert np.all(np.abs(drops[:, :2]) < 2.0)
-    assert np.all((drops[:, 2] > -0.05) & (drops[:, 2] < 2.0))
