@@ -119,6 +119,42 @@ def add_box(
     )
 
 
+def add_part(
+    body: mujoco.MjsBody,
+    name: str,
+    kind: mujoco.mjtGeom,
+    pos,
+    size,
+    mass: float,
+    rgba,
+    friction: float,
+    spin: float = 0.01,
+    roll: float = 0.001,
+    **extra,
+) -> None:
+    """A collision geom of a task object's part (collides with the table, the objects
+    and both arms), condim 3 unless ``extra`` says otherwise: ceramic or steel resting on
+    several contact points needs no torsional friction, and each dimension costs solver
+    rows. ``spin`` and ``roll`` (m) act only where ``extra`` raises condim."""
+    options = {
+        "contype": OBJECT_CONTYPE,
+        "conaffinity": OBJECT_CONAFFINITY,
+        "condim": 3,
+        "quat": [1.0, 0, 0, 0],
+        **extra,
+    }
+    body.add_geom(
+        name=name,
+        type=kind,
+        pos=list(pos),
+        size=list(size),
+        mass=mass,
+        rgba=rgba,
+        friction=[friction, spin, roll],
+        **options,
+    )
+
+
 def add_target(spec: mujoco.MjSpec, name: str, pos, radius: float) -> None:
     """A flat disc marking where something must be set down (visual only)."""
     spec.worldbody.add_site(

@@ -43,9 +43,9 @@ from teleguide.sim.script import Retry, Waypoint
 from teleguide.sim.tasks.base import (
     DOWN_X,
     OBJECT_CONAFFINITY,
-    OBJECT_CONTYPE,
     Task,
     TaskState,
+    add_part,
     set_free_pose,
     tilt,
 )
@@ -88,30 +88,6 @@ SQUEEZE = 0.8
 # Left tool pointing along -y at the lug, fingers closing along x on its sides (closing
 # vertically, the 11 cm gripper body would stand on the table).
 PINCH = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
-
-
-def _geom(body, name: str, kind, pos, size, mass: float, rgba, friction: float, **extra):
-    """A collision geom of a task object (collides with the table, objects and arms).
-
-    condim 3: ceramic on ceramic or on the table needs no torsional friction (several
-    contact points resist a turn), and each dimension costs solver rows."""
-    options = {
-        "contype": OBJECT_CONTYPE,
-        "conaffinity": OBJECT_CONAFFINITY,
-        "condim": 3,
-        "quat": [1.0, 0, 0, 0],
-        **extra,
-    }
-    body.add_geom(
-        name=name,
-        type=kind,
-        pos=list(pos),
-        size=list(size),
-        mass=mass,
-        rgba=rgba,
-        friction=[friction, 0.01, 0.001],
-        **options,
-    )
 
 
 def _at(name: str, offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Target:
@@ -159,7 +135,7 @@ class BowlOpen(Task):
             )
             bowl.add_freejoint()
             # Only the foot touches the table (the walls stand 2 mm clear): few contacts.
-            _geom(
+            add_part(
                 bowl, f"bowl{k}_foot", box, [0, 0, FLOOR_T / 2], [FOOT, FOOT, FLOOR_T / 2],
                 0.10, white, FOOT_ON_TABLE, priority=1,
             )  # fmt: skip
@@ -168,7 +144,7 @@ class BowlOpen(Task):
             for i in range(8):
                 yaw = i * np.pi / 4
                 r = BOWL_R - WALL / 2
-                _geom(
+                add_part(
                     bowl,
                     f"bowl{k}_wall{i}",
                     box,
@@ -181,7 +157,7 @@ class BowlOpen(Task):
                 )
             # The rim as a lid's plate feels it: a disk only lid plates collide with, 4
             # contact points instead of 4 per wall box (32), which cost 10x the physics.
-            _geom(
+            add_part(
                 bowl,
                 f"bowl{k}_seat",
                 cyl,
@@ -194,11 +170,11 @@ class BowlOpen(Task):
                 conaffinity=0,
             )
             for j, sign in enumerate((1.0, -1.0)):
-                _geom(
+                add_part(
                     bowl, f"bowl{k}_lug{j}", box, [0, sign * (BOWL_R - 0.002 + LUG[0]), LUG_Z],
                     [LUG[1], LUG[0], LUG[2]], 0.004, glaze, CERAMIC,
                 )  # fmt: skip
-                _geom(
+                add_part(
                     bowl, f"bowl{k}_bead{j}", mujoco.mjtGeom.mjGEOM_SPHERE,
                     [0, sign * BEAD_R, LUG_Z], [BEAD, 0, 0], 0.008, glaze, CERAMIC,
                 )  # fmt: skip
@@ -209,14 +185,14 @@ class BowlOpen(Task):
                 name=f"lid{k}", pos=[SLOTS_X[k], SLOT_Y, scene.table_height + BOWL_H]
             )
             lid.add_freejoint()
-            _geom(
+            add_part(
                 lid, f"lid{k}_plate", cyl, [0, 0, PLATE_T / 2], [LID_R, PLATE_T / 2, 0],
                 0.075, white, CERAMIC, conaffinity=OBJECT_CONAFFINITY | SEAT_BIT,
             )  # fmt: skip
-            _geom(
+            add_part(
                 lid, f"lid{k}_lip", cyl, [0, 0, -LIP[1]], [LIP[0], LIP[1], 0], 0.012, white, CERAMIC
             )
-            _geom(
+            add_part(
                 lid, f"lid{k}_knob", cyl, [0, 0, PLATE_T + KNOB[1]], [KNOB[0], KNOB[1], 0],
                 0.013, glaze, CERAMIC,
             )  # fmt: skip

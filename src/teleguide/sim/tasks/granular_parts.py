@@ -8,12 +8,13 @@ module only builds them, and settles a pile of grain in the bowl once per kind o
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, partial
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from teleguide.sim.tasks.base import OBJECT_CONAFFINITY, OBJECT_CONTYPE
+from teleguide.sim.tasks.base import OBJECT_CONAFFINITY, OBJECT_CONTYPE, add_part
 
 # --- the spoon (spoon frame: origin under the base's centre, x to the tip, z up) ------
 BASE = (0.026, 0.018, 0.0005)  # half sizes of the flat 1 mm base: 52 x 36 mm
@@ -99,24 +100,9 @@ class Granule:
         return 2 * (self.radius + self.half_length)
 
 
-def _geom(body, name: str, kind, pos, size, mass: float, rgba, friction: float, **extra):
-    options = {
-        "contype": OBJECT_CONTYPE,
-        "conaffinity": OBJECT_CONAFFINITY,
-        "condim": 3,
-        "quat": [1.0, 0, 0, 0],
-        **extra,
-    }
-    body.add_geom(
-        name=name,
-        type=kind,
-        pos=list(pos),
-        size=list(size),
-        mass=mass,
-        rgba=rgba,
-        friction=[friction, 0.005, 0.0001],
-        **options,
-    )
+# Steel and ceramic parts, with the spoon's torsional and rolling friction (they act only
+# where a part raises condim).
+_geom = partial(add_part, spin=0.005, roll=0.0001)
 
 
 def strip_point(s: float) -> tuple[float, float]:
@@ -141,7 +127,7 @@ def add_spoon(spec: mujoco.MjSpec, pos) -> None:
     spoon.add_freejoint()
     steel = [0.78, 0.8, 0.83, 1]
     # Steel barely gives: its stiffer contacts win the mix (as spoon_grasp's).
-    stiff = {"solref": [0.004, 1.0], "solmix": 100.0, "condim": 4}
+    stiff: dict[str, Any] = {"solref": [0.004, 1.0], "solmix": 100.0, "condim": 4}
     bx, by, bt = BASE
     _geom(spoon, "spoon_base", box, [0, 0, bt], BASE, SPOON_MASSES["base"], steel, 0.4, **stiff)
     for j, sign in enumerate((1.0, -1.0)):
