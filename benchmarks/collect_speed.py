@@ -3,7 +3,8 @@
 Reports simulated seconds per wall second for the whole collection (episodes written
 to a temporary folder, as ``teleguide collect`` does), for each of ``--repeats`` runs of
 the same seeds, and their median. The last line reads ``real-time factor: <x>`` (the
-median); the goal is 10x or more.
+median); the goal is 10x or more for ``peg_insert`` (the default) and 5x or more for
+every other task (particles and cloth included).
 
 With ``--cameras front --image-size 128x96`` each repeat runs the same seeds twice,
 without images and then rendering and encoding those cameras into video features, and
@@ -59,7 +60,8 @@ def main() -> None:
     for repeat in range(args.repeats):
         for name, config in settings.items():  # alternated: both see the same machine
             factors[name].append(run(config, f"run {repeat + 1}{', ' if name else ''}{name}"))
-    print("goal: >= 10x real time (median of the runs)")
+    goal = 10 if args.task == "peg_insert" else 5
+    print(f"goal: >= {goal}x real time (median of the runs)")
     if not args.cameras:
         print(f"real-time factor: {float(np.median(factors[''])):.1f}")
         return
