@@ -7,7 +7,8 @@ arrays that differ between two such files (by value and by bytes, so that -0.0 a
 0.0 counts). The set: the four original tasks, each under ``factr``, ``gello``, ``vr`` and
 ``human`` (and ``ours``, ``blend``, ``ours_no_ff`` with ``--models DIR`` holding
 ``<task>/model.safetensors``), for a mixed operator of seed 0 and a novice of seed 1, plus
-``factr`` with exploration torque and ``gello`` with a cue-yielding expert.
+``factr`` with exploration torque and ``gello`` with a cue-yielding expert. ``--tasks``
+plays the same set on other tasks (for a change to task code).
 
     PYTHONPATH=/tmp/old/src python benchmarks/exact_episodes.py run old.npz --models runs/models
     PYTHONPATH=src python benchmarks/exact_episodes.py run new.npz --models runs/models
@@ -33,13 +34,15 @@ TASKS = ("cup_handover", "pen_uncap", "box_open", "peg_insert")
 ASSISTED = ("ours", "blend", "ours_no_ff")
 
 
-def cases(models: Path | None) -> list[tuple[str, str, str, int, dict]]:
+def cases(
+    models: Path | None, tasks: tuple[str, ...] = TASKS
+) -> list[tuple[str, str, str, int, dict]]:
     """(task, method, operators, seed, run_episode keywords) of every episode played."""
     from teleguide.teleop.methods import ExplorationConfig
 
     methods = ("factr", "gello", "vr", "human") + (ASSISTED if models else ())
     out = []
-    for task in TASKS:
+    for task in tasks:
         for method in methods:
             extra = {"model": models / task} if method in ASSISTED and models else {}
             for seed, operators in ((0, "mixed"), (1, "novice")):
@@ -49,14 +52,14 @@ def cases(models: Path | None) -> list[tuple[str, str, str, int, dict]]:
     return out
 
 
-def run(path: Path, models: Path | None) -> None:
+def run(path: Path, models: Path | None, tasks: tuple[str, ...] = TASKS) -> None:
     """Play every case and save what it recorded."""
     from teleguide.sim.episode import episode_frames
     from teleguide.sim.rollout import run_episode
 
     arrays: dict[str, np.ndarray] = {}
     start = time.perf_counter()
-    for task, method, operators, seed, extra in cases(models):
+    for task, method, operators, seed, extra in cases(models, tasks):
         episode = run_episode(task, method, operators, seed, **extra)
         tag = f"{task}/{method}/{operators}/{seed}/{'+'.join(sorted(extra))}"
         for key, value in episode.frames.items():
@@ -92,12 +95,13 @@ def main() -> None:
     play = commands.add_parser("run", help="play the episodes, save an .npz")
     play.add_argument("out", type=Path)
     play.add_argument("--models", type=Path, help="checkpoints, MODELS/<task>/")
+    play.add_argument("--tasks", nargs="+", default=list(TASKS), help="default: the four")
     check = commands.add_parser("compare", help="compare two .npz files")
     check.add_argument("a", type=Path)
     check.add_argument("b", type=Path)
     args = parser.parse_args()
     if args.command == "run":
-        run(args.out, args.models)
+        run(args.out, args.models, tuple(args.tasks))
     else:
         sys.exit(0 if compare(args.a, args.b) else 1)
 

@@ -155,6 +155,26 @@ def add_part(
     )
 
 
+def gripper_mask(
+    model: mujoco.MjModel, sides: tuple[str, ...] = ("left", "right"), palm: bool = True
+) -> np.ndarray:
+    """A mask over bodies: the fingers of the grippers on ``sides`` and, with ``palm``,
+    the gripper bodies they hang from (what a hand holds an object with)."""
+    parts = ("finger", "gripper") if palm else ("finger",)
+    names = tuple(f"{side}_{part}" for side in sides for part in parts)
+    return np.array([model.body(i).name.startswith(names) for i in range(model.nbody)])
+
+
+def held_bodies(model: mujoco.MjModel, data: mujoco.MjData, hand: np.ndarray) -> set[int]:
+    """Bodies in contact with the bodies of ``hand`` (a mask over bodies) now."""
+    n = data.ncon
+    if n == 0:
+        return set()
+    bodies = model.geom_bodyid[data.contact.geom[:n]]  # (n, 2)
+    touch = hand[bodies]
+    return set(bodies[touch[:, 1], 0].tolist()) | set(bodies[touch[:, 0], 1].tolist())
+
+
 def add_target(spec: mujoco.MjSpec, name: str, pos, radius: float) -> None:
     """A flat disc marking where something must be set down (visual only)."""
     spec.worldbody.add_site(

@@ -46,6 +46,8 @@ from teleguide.sim.tasks.base import (
     Task,
     TaskState,
     add_part,
+    gripper_mask,
+    held_bodies,
     set_free_pose,
     tilt,
 )
@@ -217,7 +219,7 @@ class BowlOpen(Task):
         # last lay at rest (a fall from higher breaks it); and whether it has been lifted.
         self._held_z = np.full(N_BOWLS, z + BOWL_H - 2 * LIP[1])
         self._lifted = np.zeros(N_BOWLS, dtype=bool)
-        self._fingers = np.array(["finger" in model.body(i).name for i in range(model.nbody)])
+        self._fingers = gripper_mask(model, palm=False)
 
     def objects(self, model, data) -> dict[str, np.ndarray]:
         """Per bowl: the lug grip point, the rim's centre; per lid: the knob grip point
@@ -303,7 +305,7 @@ class BowlOpen(Task):
                 return TaskState(False, "bowl_tipped")
             if np.linalg.norm(data.xpos[bowl][:2] - self._start[k, :2]) > KNOCKED:
                 return TaskState(False, "bowl_knocked")
-        held = _held_bodies(model, data, self._fingers)
+        held = held_bodies(model, data, self._fingers)
         done = True
         for k in range(N_BOWLS):
             lid = model.body(f"lid{k}").id
@@ -329,13 +331,3 @@ class BowlOpen(Task):
             else:
                 done = False
         return TaskState(done, None)
-
-
-def _held_bodies(model: mujoco.MjModel, data: mujoco.MjData, fingers: np.ndarray) -> set[int]:
-    """Bodies touching a gripper's fingers or pads (``fingers``: a mask over bodies)."""
-    n = data.ncon
-    if n == 0:
-        return set()
-    bodies = model.geom_bodyid[data.contact.geom[:n]]  # (n, 2)
-    touch = fingers[bodies]
-    return set(bodies[touch[:, 1], 0].tolist()) | set(bodies[touch[:, 0], 1].tolist())

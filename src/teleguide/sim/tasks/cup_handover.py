@@ -21,6 +21,8 @@ from teleguide.sim.tasks.base import (
     TaskState,
     add_target,
     carry,
+    gripper_mask,
+    held_bodies,
     set_free_pose,
     site_positions,
     tilt,
@@ -82,6 +84,7 @@ class CupHandover(Task):
         self._rest_z = z
         self._lifted = False
         self._fell = False
+        self._hands = gripper_mask(model)
 
     def objects(self, model, data) -> dict[str, np.ndarray]:
         """Cup top and bottom centres, and the target centre."""
@@ -155,7 +158,7 @@ class CupHandover(Task):
             self._lifted = True
         if tilt(data, cup) > 0.8:
             return TaskState(False, "cup_tipped")
-        held = _touching_gripper(model, data, cup)
+        held = cup in held_bodies(model, data, self._hands)
         if self._lifted and not held and z > self._rest_z + 0.02:
             self._fell = True
         resting = abs(z - self._rest_z) < 0.01
@@ -167,14 +170,3 @@ class CupHandover(Task):
         return TaskState(
             bool(self._lifted and resting and on_target and upright and not held), None
         )
-
-
-def _touching_gripper(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> bool:
-    for i in range(data.ncon):
-        g1, g2 = data.contact.geom[i]
-        b1, b2 = model.geom_bodyid[g1], model.geom_bodyid[g2]
-        if body in (b1, b2):
-            other = model.body(b2 if b1 == body else b1).name
-            if "finger" in other or "gripper" in other:
-                return True
-    return False

@@ -73,7 +73,15 @@ import numpy as np
 
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.script import Retry, Waypoint
-from teleguide.sim.tasks.base import DOWN_Y, Task, TaskState, set_free_pose, tilt
+from teleguide.sim.tasks.base import (
+    DOWN_Y,
+    Task,
+    TaskState,
+    gripper_mask,
+    held_bodies,
+    set_free_pose,
+    tilt,
+)
 from teleguide.sim.tasks.granular_parts import (
     BASE,
     BOWL_H,
@@ -219,13 +227,7 @@ class GranularScoop(Task):
         self._spoon, self._bowl, self._cup = (model.body(n).id for n in ("spoon", "bowl", "cup"))
         self._gripper = model.body("right_gripper").id
         self._start = {"bowl": origin.copy(), "cup": np.array([*cup_xy, z])}
-        first = model.body_geomadr[self._spoon]
-        self._spoon_geoms = set(range(first, first + model.body_geomnum[self._spoon]))
-        self._right_fingers = {
-            g for g in range(model.ngeom) if model.body(model.geom_bodyid[g]).name.startswith(
-                ("right_finger", "right_gripper")
-            )
-        }  # fmt: skip
+        self._right_hand = gripper_mask(model, ("right",))
         self._lifted = False
         self._delivered_since: float | None = None
 
@@ -416,15 +418,6 @@ class GranularScoop(Task):
         return {"left": left, "right": right}
 
     # --- verdicts ---------------------------------------------------------------------
-    def _held(self, data) -> bool:
-        for i in range(data.ncon):
-            g1, g2 = data.contact.geom[i]
-            if (g1 in self._spoon_geoms and g2 in self._right_fingers) or (
-                g2 in self._spoon_geoms and g1 in self._right_fingers
-            ):
-                return True
-        return False
-
     def evaluate(self, model, data) -> TaskState:
         """Success: at least ``granule.delivered`` grains in the cup for 0.5 s. Failures:
         the bowl or cup tipped or shoved 3 cm; more than 15% of the grain on the table;
@@ -444,7 +437,7 @@ class GranularScoop(Task):
             if tilt(data, self._spoon) > 1.0:
                 return TaskState(False, "spoon_flipped")
         else:
-            held = self._held(data)
+            held = self._spoon in held_bodies(model, data, self._right_hand)
             if not held and spoon_z < 0.015:
                 return TaskState(False, "spoon_dropped")
             # The spoon's axis against the gripper's: they were one when it closed.

@@ -45,6 +45,8 @@ from teleguide.sim.tasks.base import (
     OBJECT_CONTYPE,
     Task,
     TaskState,
+    gripper_mask,
+    held_bodies,
     set_free_pose,
     site_positions,
     tilt,
@@ -162,14 +164,7 @@ class SpoonGrasp(Task):
         self._rest_z = self.scene.table_height
         set_free_pose(model, data, "spoon", [*xy, self._rest_z], yaw)
         self._spoon = model.body("spoon").id
-        first = model.body_geomadr[self._spoon]
-        self._spoon_geoms = set(range(first, first + model.body_geomnum[self._spoon]))
-        self._finger_side: dict[int, str] = {}  # gripper geom -> its arm
-        for g in range(model.ngeom):
-            name = model.body(model.geom_bodyid[g]).name
-            for side in ("left", "right"):
-                if name.startswith((f"{side}_finger", f"{side}_gripper")):
-                    self._finger_side[g] = side
+        self._hands = {side: gripper_mask(model, (side,)) for side in ("left", "right")}
         # The finger servos of both hands: closed or not when the spoon was lost.
         self._servos = [
             model.actuator(f"{side}_finger_{f}_servo").id
@@ -257,14 +252,10 @@ class SpoonGrasp(Task):
 
     def _touching(self, model, data) -> set[str]:
         """Which grippers touch the spoon now."""
-        sides = set()
-        for i in range(data.ncon):
-            g1, g2 = data.contact.geom[i]
-            if g1 in self._spoon_geoms and g2 in self._finger_side:
-                sides.add(self._finger_side[g2])
-            elif g2 in self._spoon_geoms and g1 in self._finger_side:
-                sides.add(self._finger_side[g1])
-        return sides
+        return {
+            side for side, hand in self._hands.items()
+            if self._spoon in held_bodies(model, data, hand)
+        }  # fmt: skip
 
     def evaluate(self, model, data) -> TaskState:
         """Success: lifted, held by the left alone, within 0.5 rad of level, for 0.5 s.

@@ -53,7 +53,15 @@ import numpy as np
 
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.script import Retry, Waypoint
-from teleguide.sim.tasks.base import Task, TaskState, set_free_pose, site_positions, tilt
+from teleguide.sim.tasks.base import (
+    Task,
+    TaskState,
+    gripper_mask,
+    held_bodies,
+    set_free_pose,
+    site_positions,
+    tilt,
+)
 from teleguide.sim.tasks.water import CupShape, add_cup, add_particles, settled_heap
 
 Target = Callable[[dict[str, np.ndarray]], np.ndarray]
@@ -179,10 +187,7 @@ class WaterPour(Task):
             data.qvel[dadr : dadr + 3] = 0.0
         self._source = model.body("source").id
         self._target = model.body("target").id
-        self._fingers = np.array(
-            ["finger" in model.body(i).name or "gripper" in model.body(i).name
-             for i in range(model.nbody)]
-        )  # fmt: skip
+        self._fingers = gripper_mask(model)
         self._lifted = False
         self._since: float | None = None
 
@@ -296,7 +301,7 @@ class WaterPour(Task):
         if tilt(data, self._target) > 0.6:
             return TaskState(False, "target_tipped")
         source_tilt = tilt(data, self._source)
-        held = _touched(model, data, self._fingers, self._source)
+        held = self._source in held_bodies(model, data, self._fingers)
         z = data.xpos[self._source][2] - self.scene.table_height
         if z > 0.04:
             self._lifted = True
@@ -326,16 +331,4 @@ def _inside(data: mujoco.MjData, body: int, shape: CupShape, points: np.ndarray)
         (radial < shape.inner_radius)
         & (local[:, 2] > shape.floor)
         & (local[:, 2] < shape.height + DROP_R)
-    )
-
-
-def _touched(model: mujoco.MjModel, data: mujoco.MjData, fingers: np.ndarray, body: int) -> bool:
-    """Whether a gripper (``fingers``: a mask over bodies) touches ``body`` now."""
-    n = data.ncon
-    if n == 0:
-        return False
-    bodies = model.geom_bodyid[data.contact.geom[:n]]
-    hit = bodies == body
-    return bool(
-        (hit[:, 0] & fingers[bodies[:, 1]]).any() or (hit[:, 1] & fingers[bodies[:, 0]]).any()
     )
