@@ -68,7 +68,7 @@ class GoalSeekingActor:
     ):
         self.model, self.task, self.gain, self.cap = model, task, gain, cap
         self.window, self.floor = window, floor
-        self.calibration = model.calibration
+        self.calibration, self.warning = model.calibration, model.warning
         self.obs_dim, self.act_dim = model.obs_dim, model.act_dim
         self.observation_keys = model.observation_keys
         self.kin = ArmKinematics(SceneConfig().follower)

@@ -86,3 +86,30 @@ def test_the_assistance_reads_the_observation_the_model_was_trained_on(tiny_mode
     recorded = np.concatenate([rows[k] for k in keys], axis=1)
     assert len(seen) == len(recorded) > 10
     np.testing.assert_allclose(np.array(seen), recorded, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("law", ["correction", "anisotropic"])
+def test_every_law_and_the_fitted_warning_run_in_closed_loop(tiny_model, law):
+    guidance = GuidanceConfig(law=law, risk="max")
+    episode = run_episode("peg_insert", "ours", "novice", 3, model=tiny_model, guidance=guidance)
+    f = episode.frames
+    assert np.isfinite(f["assist.tau_guide"]).all() and np.isfinite(f["assist.g"]).all()
+    assert np.abs(f["assist.tau_guide"]).max() <= guidance.tau_max
+    # ours_paper keeps the paper's law and risk whatever the evaluation configures.
+    paper = run_episode(
+        "peg_insert", "ours_paper", "novice", 3, model=tiny_model, guidance=guidance
+    )
+    default = run_episode("peg_insert", "ours", "novice", 3, model=tiny_model)
+    np.testing.assert_array_equal(
+        paper.frames["assist.tau_guide"], default.frames["assist.tau_guide"]
+    )
+
+
+def test_the_checkpoint_carries_its_fitted_warning(tiny_model):
+    import json
+
+    from teleguide.learn.export import NumpyModel
+
+    warning = NumpyModel.load(tiny_model).warning
+    assert warning is not None
+    assert warning.threshold == json.loads((tiny_model / "risk.json").read_text())["threshold"]

@@ -2,14 +2,36 @@
 
 Policy tick (every ``dt_pi``): ``a_assist = pi(s)``, ``Q~ = norm(Q(s, a_tele))``;
 per arm the follower increment ``a_assist * dt_pi`` maps to the leader through
-``S^-1``, saturated per joint at ``dq_max``: ``dq_des = sat(S^-1 a_assist dt_pi) / dt_pi``;
-the intensity is ``g = clip(2 sigmoid(kappa (tau_g - Q~)) - 1, 0, 1)``. As printed, the
-paper's ``clip(sigmoid(.), 0, 1)`` never clips and gives ``g = 1/2`` at ``Q~ = tau_g``; the
-odd-symmetric form used here is exactly zero for ``Q~ >= tau_g`` (transparent when
-safe: with ``K_min = 0`` only the damping remains) and rises as steeply below it.
+``S^-1``, saturated per joint at ``dq_max``: ``dq_des = sat(S^-1 a_assist dt_pi) / dt_pi``.
+The intensity ``g`` comes from the configured risk (``GuidanceConfig.risk``):
+
+- ``q``, the paper's: ``g = clip(2 sigmoid(kappa (tau_g - Q~)) - 1, 0, 1)``. As printed,
+  the paper's ``clip(sigmoid(.), 0, 1)`` never clips and gives ``g = 1/2`` at ``Q~ =
+  tau_g``; the odd-symmetric form used here is exactly zero for ``Q~ >= tau_g``
+  (transparent when safe: with ``K_min = 0`` only the damping remains) and rises as
+  steeply below it;
+- ``warning``: the failure warning fitted with the model (``risk.json``: ``1 - Q~``, the
+  failure head's ``p^(H)`` or their calibrated combination), low-passed over policy ticks
+  as the warning is, against its alarm threshold (set on calibration successes for a
+  false-alarm target): ``g = clip(2 sigmoid(kappa_warning (logit r - logit r_alarm)) - 1,
+  0, 1)``, zero below the alarm;
+- ``max``: the larger of the two.
 
 Servo tick (every ``dt_s``): ``g`` is low-passed; ``K_v = K_min + g (K_max - K_min)``;
-``tau_guide = K_v (dq_des - dq_l) - D_0 dq_l``, saturated at ``tau_max`` and rate-limited.
+the torque on each leader follows the configured law (``GuidanceConfig.law``), saturated
+at ``tau_max`` and rate-limited:
+
+- ``attractor``, the paper's: ``K_v (dq_des - dq_l) - D_0 dq_l``. It pulls the leader
+  toward the actor's velocity, and so also resists every change of speed the operator
+  makes, toward the goal or not;
+- ``correction``: ``K_v c - D_0 dq_l`` with ``c = sat(S^-1 (a_assist - a_tele) dt_pi) /
+  dt_pi``, only the difference between the actor's command and the operator's: it pushes
+  where the actor would go differently and leaves the operator's own speed alone;
+- ``anisotropic``: ``-K_v min(u . dq_l, 0) u - D_0 dq_l`` with ``u`` the unit direction of
+  ``c`` per arm: resistance to the part of the leader's motion that runs against the
+  correction, none along it or across it (the paper's "motions aligned with
+  failure-prone directions increasingly resistive, while preserving compliance along safer
+  directions").
 
 Whatever goes wrong (non-finite state or model output, a policy output older than the
 watchdog, no model), the guidance's target intensity and reference go to zero and the
@@ -22,12 +44,20 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Literal, get_args
 
 import numpy as np
 
 from teleguide.arms import N_JOINTS, SIDES
 from teleguide.assist.model import AssistModel
-from teleguide.errors import ConfigError
+from teleguide.errors import ConfigError, check_name
+
+# How the guidance acts on a leader, and what sets its intensity (module docstring);
+# the paper's first.
+Law = Literal["attractor", "correction", "anisotropic"]
+LAWS: tuple[Law, ...] = get_args(Law)
+RiskSource = Literal["q", "warning", "max"]
+RISK_SOURCES: tuple[RiskSource, ...] = get_args(RiskSource)
 
 
 @dataclass(frozen=True)
@@ -50,8 +80,17 @@ class GuidanceConfig:
     dt_pi: float = 0.04  # s
     dt_s: float = 0.002  # s
     fixed_g: float | None = None  # constant intensity (the ours_const_g ablation)
+    law: Law = "attractor"  # the torque law on the leaders (module docstring)
+    risk: RiskSource = "q"  # what sets the intensity g (module docstring)
+    # Slope of g per unit of logit of the warning above its alarm: g reaches 0.46 at odds
+    # e times the alarm's, 0.76 at e^2 (with "warning" or "max").
+    kappa_warning: float = 1.0
 
     def __post_init__(self) -> None:
+        check_name("guidance law", self.law, LAWS)
+        check_name("guidance risk", self.risk, RISK_SOURCES)
+        if not (math.isfinite(self.kappa_warning) and self.kappa_warning > 0):
+            raise ConfigError(f"GuidanceConfig.kappa_warning must be > 0; got {self.kappa_warning}")
         if not 0 <= self.K_min <= self.K_max or self.D_0 < 0:
             raise ConfigError(
                 f"GuidanceConfig needs 0 <= K_min <= K_max and D_0 >= 0; got K_min {self.K_min}, "
@@ -75,6 +114,7 @@ class PolicyOutput:
     t: float = -math.inf
     valid: bool = False  # False: no model, or a non-finite input or output
     q_norm: float = float("nan")
+    risk: float = float("nan")  # the smoothed warning (NaN when g comes from Q~ alone)
     g: float = 0.0
     a_assist: np.ndarray = field(default_factory=lambda: np.zeros(2 * (N_JOINTS + 1)))
     dq_des: dict[str, np.ndarray] = field(
@@ -86,6 +126,17 @@ def intensity(q_norm: float, tau_g: float, kappa: float) -> float:
     """``g = clip(2 sigmoid(kappa (tau_g - Q~)) - 1, 0, 1)``: 0 at and above ``tau_g``."""
     z = max(min(kappa * (tau_g - q_norm), 50.0), -50.0)
     return min(max(2.0 / (1.0 + math.exp(-z)) - 1.0, 0.0), 1.0)
+
+
+def _logit(p: float) -> float:
+    p = min(max(p, 1e-6), 1.0 - 1e-6)
+    return math.log(p / (1.0 - p))
+
+
+def warning_intensity(risk: float, alarm: float, kappa: float) -> float:
+    """``g = clip(2 sigmoid(kappa (logit risk - logit alarm)) - 1, 0, 1)``: 0 at and below
+    the alarm threshold, rising with the odds of failure above it."""
+    return intensity(-_logit(risk), -_logit(alarm), kappa)
 
 
 class Guidance:
@@ -115,6 +166,21 @@ class Guidance:
         self.tau_g = (
             config.tau_g if config.tau_g is not None else (cal.tau if cal is not None else 0.5)
         )
+        self.warning = None if model is None or config.risk == "q" else model.warning
+        if model is not None and config.risk != "q":
+            if self.warning is None:
+                raise ConfigError(
+                    f"guidance risk {config.risk!r} needs the model's fitted warning "
+                    "(risk.json, written by teleguide train); this model has none"
+                )
+            if self.warning.failure != "head":
+                raise ConfigError(
+                    f"guidance risk {config.risk!r}: the live model has the failure head "
+                    f"only, but its warning reads p^(H) of the {self.warning.failure!r}"
+                )
+        self._risk_level: float | None = None  # the low-passed warning, from the first tick
+        smoothing = 0.0 if self.warning is None else self.warning.smoothing_s
+        self._risk_alpha = 1.0 if smoothing <= 0 else 1.0 - math.exp(-config.dt_pi / smoothing)
         self.output = PolicyOutput()
         self.g_filtered = 0.0
         # Both arms as rows of one array: a servo tick is a handful of NumPy calls.
@@ -122,6 +188,13 @@ class Guidance:
         self.tau = {s: self._torque[i] for i, s in enumerate(SIDES)}  # row views
         self._dq, self._want = np.zeros_like(self._torque), np.zeros_like(self._torque)
         self._dq_des = np.zeros_like(self._torque)
+        self._correction = np.zeros_like(self._torque)  # leader rad/s, per arm
+        self._unit = np.zeros_like(self._torque)  # the correction's direction, unit rows
+        self._law = {
+            "attractor": self._attractor,
+            "correction": self._correction_law,
+            "anisotropic": self._anisotropic,
+        }[config.law]
         self._alpha = 1.0 - math.exp(-2 * math.pi * config.g_cutoff_hz * config.dt_s)
         self._step = config.tau_rate * config.dt_s
         self.faults = 0  # policy ticks that fell back to zero guidance
@@ -137,26 +210,71 @@ class Guidance:
             self.output = out  # g = 0, dq_des = 0
             return out
         # The model clips its inputs to the training range; one fused pass.
-        q, _, a_assist = self.model.evaluate(s[None], a[None], failure=False)
+        q, p, a_assist = self.model.evaluate(s[None], a[None], failure=self.warning is not None)
         a_assist = np.asarray(a_assist, dtype=float)[0]
         calibration = self.model.calibration
         q_raw = float(q[0])  # checked raw: normalising would clip an infinite score to 1
         q_norm = q_raw if calibration is None else float(calibration.normalise(q_raw))
-        if not (math.isfinite(q_raw) and math.isfinite(q_norm) and np.isfinite(a_assist).all()):
+        risk = 0.0
+        if self.warning is not None:
+            risk = float(self.warning.raw(q_norm, float(p[0]) if p is not None else math.nan))
+        finite = math.isfinite(q_raw) and math.isfinite(q_norm) and math.isfinite(risk)
+        if not (finite and np.isfinite(a_assist).all()):
             self.faults += 1
             self.output = out
             return out
         out.valid, out.q_norm, out.a_assist = True, q_norm, a_assist
-        out.g = c.fixed_g if c.fixed_g is not None else intensity(q_norm, self.tau_g, c.kappa)
-        step = a_assist[self._joints] * self._step_gain  # S^-1 a_assist dt_pi, both arms
-        np.minimum(step, c.dq_max, out=step)
-        np.maximum(step, -c.dq_max, out=step)
-        step /= c.dt_pi
+        out.g = c.fixed_g if c.fixed_g is not None else self._intensity(q_norm, risk, out)
+        step = self._leader_reference(a_assist[self._joints])
         self._dq_des[:] = step.reshape(self._dq_des.shape)
+        # What the actor would do differently from the operator, on the leader.
+        self._correction[:] = self._leader_reference(
+            a_assist[self._joints] - a[self._joints]
+        ).reshape(self._correction.shape)
+        norm = np.sqrt(np.einsum("ij,ij->i", self._correction, self._correction))
+        np.divide(self._correction, norm[:, None], out=self._unit, where=norm[:, None] > 0)
+        self._unit[norm == 0] = 0.0
         n = N_JOINTS
         out.dq_des = {side: step[n * i : n * i + n] for i, side in enumerate(SIDES)}
         self.output = out
         return out
+
+    def _intensity(self, q_norm: float, risk: float, out: PolicyOutput) -> float:
+        """``g`` from the configured risk; the warning is low-passed over policy ticks
+        (from its first value, as the offline warning is)."""
+        c = self.config
+        g_q = intensity(q_norm, self.tau_g, c.kappa)
+        if self.warning is None:
+            return g_q
+        level = risk if self._risk_level is None else self._risk_level
+        level += self._risk_alpha * (risk - level)
+        self._risk_level = out.risk = level
+        g_w = warning_intensity(level, self.warning.threshold, c.kappa_warning)
+        return g_w if c.risk == "warning" else max(g_q, g_w)
+
+    def _leader_reference(self, follower_velocity: np.ndarray) -> np.ndarray:
+        """``sat(S^-1 v dt_pi, dq_max) / dt_pi``: a follower joint velocity (both arms) as
+        the leader velocity of one policy period's increment, bounded per joint."""
+        c = self.config
+        step = follower_velocity * self._step_gain
+        np.minimum(step, c.dq_max, out=step)
+        np.maximum(step, -c.dq_max, out=step)
+        step /= c.dt_pi
+        return step
+
+    def _attractor(self, k_v: float, dq: np.ndarray, want: np.ndarray) -> None:
+        # K_v (dq_des - dq_l) - D_0 dq_l, as K_v dq_des - (K_v + D_0) dq_l
+        np.multiply(dq, -(k_v + self.config.D_0), out=want)
+        want += k_v * self._dq_des
+
+    def _correction_law(self, k_v: float, dq: np.ndarray, want: np.ndarray) -> None:
+        np.multiply(dq, -self.config.D_0, out=want)
+        want += k_v * self._correction
+
+    def _anisotropic(self, k_v: float, dq: np.ndarray, want: np.ndarray) -> None:
+        against = np.minimum(np.einsum("ij,ij->i", dq, self._unit), 0.0)  # per arm, <= 0
+        np.multiply(dq, -self.config.D_0, out=want)
+        want -= (k_v * against)[:, None] * self._unit
 
     def servo_tick(self, t: float, dq_leader: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Guidance torque per leader (Nm), bounded in size and rate."""
@@ -167,9 +285,7 @@ class Guidance:
         dq, want = self._dq, self._want
         dq[0], dq[1] = dq_leader[SIDES[0]], dq_leader[SIDES[1]]
         if active and math.isfinite(float(np.vdot(dq, dq))):
-            # K_v (dq_des - dq_l) - D_0 dq_l, as K_v dq_des - (K_v + D_0) dq_l
-            np.multiply(dq, -(k_v + c.D_0), out=want)
-            want += k_v * self._dq_des
+            self._law(k_v, dq, want)
             np.minimum(want, c.tau_max, out=want)
             np.maximum(want, -c.tau_max, out=want)
         else:

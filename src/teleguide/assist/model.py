@@ -21,6 +21,23 @@ class ScoreCalibration(Protocol):
     def normalise(self, q: Any) -> Any: ...
 
 
+class FailureWarning(Protocol):
+    """A fitted failure warning (:class:`teleguide.learn.risk.Risk` is one): a risk per
+    frame from ``Q~`` and the failure head's ``p^(H)``, its smoothing time constant and
+    its alarm threshold, calibrated on training successes."""
+
+    @property
+    def failure(self) -> str: ...  # whose p^(H) it reads: "head" (or "ensemble")
+
+    @property
+    def smoothing_s(self) -> float: ...
+
+    @property
+    def threshold(self) -> float: ...
+
+    def raw(self, q_norm: Any, p_fail: Any, disagreement: Any = None) -> Any: ...
+
+
 class AssistModel(Protocol):
     """A critic and an actor on raw observations and actions, batch first; the model
     clips its inputs to its training range."""
@@ -33,6 +50,11 @@ class AssistModel(Protocol):
 
     @property
     def calibration(self) -> ScoreCalibration | None: ...
+
+    @property
+    def warning(self) -> FailureWarning | None:
+        """The warning fitted with the model (None: the checkpoint has none)."""
+        ...
 
     @property
     def observation_keys(self) -> tuple[str, ...]:

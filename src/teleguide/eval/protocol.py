@@ -101,10 +101,13 @@ class EvalConfig:
     def guidance_id(self, method: str) -> str:
         """What a finished trial of ``method`` records of the guidance setting ("" for
         the methods without assistance, which it cannot change)."""
-        if not get_method(method).needs_model:
+        spec = get_method(method)
+        if not spec.needs_model:
             return ""
-        # The periods are the session's, whatever the config says (rollout sets them).
-        setting = {k: v for k, v in asdict(self.guidance).items() if k not in ("dt_pi", "dt_s")}
+        # What the method runs (its own pins applied); the periods are the session's,
+        # whatever the config says (rollout sets them).
+        effective = asdict(spec.guidance_for(self.guidance))
+        setting = {k: v for k, v in effective.items() if k not in ("dt_pi", "dt_s")}
         text = json.dumps(setting, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 

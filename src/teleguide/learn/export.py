@@ -15,6 +15,7 @@ from safetensors.numpy import load_file
 
 from teleguide.errors import CheckpointError
 from teleguide.learn.calibration import Calibration
+from teleguide.learn.risk import RISK_FILE, Risk
 
 # What a checkpoint that does not record its observation read (before it was recorded).
 OLDER_OBSERVATION = ("observation.state", "observation.environment_state")
@@ -54,9 +55,11 @@ class NumpyModel:
         q_bound: float,
         calibration: Calibration,
         observation_keys: tuple[str, ...] = OLDER_OBSERVATION,
+        warning: Risk | None = None,
     ):
         w = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()}
         self.calibration = calibration
+        self.warning = warning  # the failure warning fitted with it (risk.json)
         self.observation_keys = tuple(observation_keys)
         self.q_bound = float(q_bound)
         obs_mean, obs_std = w["norm.obs_mean"], w["norm.obs_std"]
@@ -114,8 +117,15 @@ class NumpyModel:
         except (SafetensorError, OSError) as error:
             raise CheckpointError(f"{weights_path}: unreadable safetensors ({error})") from None
         keys = config.get("dataset", {}).get("observation_keys", OLDER_OBSERVATION)
+        warning = None
+        risk_path = directory / RISK_FILE
+        if risk_path.is_file():  # checkpoints from before the warning have none
+            try:
+                warning = Risk.from_dict(_read_json(risk_path))
+            except CheckpointError as error:
+                raise CheckpointError(f"{risk_path}: {error}") from None
         try:
-            return cls(weights, float(config["q_bound"]), calibration, tuple(keys))
+            return cls(weights, float(config["q_bound"]), calibration, tuple(keys), warning)
         except (KeyError, IndexError, ValueError, TypeError) as error:
             raise CheckpointError(
                 f"{weights_path}: not the tensors of a teleguide model ({error!r})"

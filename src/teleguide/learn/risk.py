@@ -36,6 +36,7 @@ from teleguide.errors import CheckpointError
 
 RiskName = Literal["q", "aux", "combined", "either"]
 RISK_NAMES = ("q", "aux", "combined", "either")
+RISK_FILE = "risk.json"  # the fitted warning in a checkpoint, for the assistance
 UNCERTAINTY_QUANTILE = 0.99  # of |Q1 - Q2| on training frames: where "far from data" starts
 
 

@@ -27,6 +27,7 @@ from teleguide.learn.calibration import calibrate
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.cql import CQL
 from teleguide.learn.networks import Model
+from teleguide.learn.risk import RISK_FILE
 from teleguide.strict_json import dumps
 
 
@@ -126,7 +127,6 @@ def train(
         torch.set_flush_denormal(False)
 
 
-RISK_FILE = "risk.json"  # the fitted warning (learn/risk.py), for the assistance
 LOSS_COLUMNS = [
     "step",
     *(f"critic_{k}" for k in ("total", "bellman", "conservative", "fail", "q_data", "q_sampled")),

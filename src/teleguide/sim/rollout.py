@@ -347,10 +347,7 @@ def _session(
         if spec.assist is None:
             return session
         config = replace(
-            guidance,
-            dt_pi=session.config.policy_dt,
-            dt_s=platform.dt,
-            fixed_g=spec.fixed_g if spec.fixed_g is not None else guidance.fixed_g,
+            spec.guidance_for(guidance), dt_pi=session.config.policy_dt, dt_s=platform.dt
         )
         gains = {s: platform.couplings[s].gain for s in SIDES}
         engine = Guidance(model, config, action_slices(), gains)

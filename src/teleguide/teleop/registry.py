@@ -8,9 +8,10 @@ the same row instead of checking names. Add a method here and every command know
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal, get_args
 
+from teleguide.assist.guidance import LAWS, RISK_SOURCES, GuidanceConfig, Law, RiskSource
 from teleguide.errors import ConfigError, check_name
 
 # Torque laws on a leader arm (built by :func:`teleguide.teleop.methods.make_leader_law`).
@@ -31,6 +32,11 @@ class MethodSpec:
     vr: bool = False  # without a leader: tracked hand pose with VR's jitter and latency
     assist: Assist | None = None  # value-guided assistance on top of the leader law
     fixed_g: float | None = None  # constant intensity instead of the critic's (an ablation)
+    # The guidance law this method always renders and the risk that always sets its
+    # intensity (the paper's row keeps the paper's); None: what the evaluation configures
+    # (GuidanceConfig.law, GuidanceConfig.risk).
+    law: Law | None = None
+    risk: RiskSource | None = None
     # The checkpoint an assisted method reads is MODELS/<task><model_variant>.
     model_variant: str = ""
 
@@ -45,6 +51,12 @@ class MethodSpec:
             raise ConfigError(f"method {self.name}: assistance needs a leader arm")
         if self.fixed_g is not None and (self.assist is None or not 0 <= self.fixed_g <= 1):
             raise ConfigError(f"method {self.name}: fixed_g needs assistance and 0 <= g <= 1")
+        if (self.law is not None or self.risk is not None) and self.assist is None:
+            raise ConfigError(f"method {self.name}: a guidance law or risk needs assistance")
+        if self.law is not None:
+            check_name("guidance law", self.law, LAWS)
+        if self.risk is not None:
+            check_name("guidance risk", self.risk, RISK_SOURCES)
 
     @property
     def has_leader(self) -> bool:
@@ -55,6 +67,17 @@ class MethodSpec:
     def needs_model(self) -> bool:
         """Whether the method reads a trained critic and actor."""
         return self.assist is not None
+
+    def guidance_for(self, configured: GuidanceConfig) -> GuidanceConfig:
+        """The guidance this method runs when the evaluation configures ``configured``:
+        what the method pins (its intensity, its law, its risk) replaces what was
+        configured."""
+        return replace(
+            configured,
+            fixed_g=self.fixed_g if self.fixed_g is not None else configured.fixed_g,
+            law=self.law if self.law is not None else configured.law,
+            risk=self.risk if self.risk is not None else configured.risk,
+        )
 
 
 METHODS = {  # name -> MethodSpec
@@ -83,9 +106,17 @@ METHODS = {  # name -> MethodSpec
         ),
         MethodSpec(
             name="ours",
-            description="factr plus value-guided impedance on the leaders",
+            description="factr plus value-guided impedance on the leaders, the configured law",
             leader="factr",
             assist="guided",
+        ),
+        MethodSpec(
+            name="ours_paper",
+            description="the paper's Ours-LF: factr plus the velocity attractor set by Q~",
+            leader="factr",
+            assist="guided",
+            law="attractor",
+            risk="q",
         ),
         MethodSpec(
             name="ours_no_cql",
