@@ -18,7 +18,7 @@ import json
 import sys
 from collections import defaultdict
 
-from teleguide.diagnostics.paired import paired_rows
+from teleguide.eval.paired import paired_rows
 
 Key = tuple[str, str, str, int]  # task, method, skill, seed
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from teleguide.diagnostics.paired import paired_rows, paired_table, read_trials
 from teleguide.errors import TeleguideError
+from teleguide.eval.paired import paired_rows, paired_table, read_trials
 
 
 def main() -> None:

@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from teleguide.diagnostics.paired import paired_rows, paired_table, read_trials
 from teleguide.errors import DatasetError
+from teleguide.eval.paired import paired_rows, paired_table, read_trials
 
 
 def _trial(method, i, success, time_s, g=0.0, seed=None):
