@@ -58,7 +58,7 @@ def cells(run: dict[Key, dict], reference: str) -> dict[tuple[str, str], dict[st
         times = [run[k]["time"] for k in keys if run[k]["cause"] == "success"]
         attempts = [run[k].get("attempts", 1) for k in keys]
         row = paired.get((task, method))
-        both = 0 if row is None else row.successes - row.rescued  # trials both completed
+        both = 0 if row is None else row.paired_trials  # trials both completed
         out[task, method] = {
             "success": f"{len(times)}/{len(keys)}",
             "attempts": f"{sum(attempts) / len(attempts):.2f}",
