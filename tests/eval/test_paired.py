@@ -21,6 +21,8 @@ from teleguide.eval.paired import (
     restricted_mean_time,
     statistics_table,
 )
+from teleguide.eval.protocol import EvalConfig, TrialRecord
+from teleguide.eval.report import write_report
 
 
 def _trial(method, i, success, time_s, g=0.0, seed=None, task="peg"):
@@ -178,3 +180,89 @@ def test_pooled_rows_take_all_tasks_pairs_together():
     assert summary["pooled"]["ours"]["lost"] == pooled["ours"].lost
     table = statistics_table(rows + list(pooled.values()))
     assert table.count("\n| pooled | ") == 2
+
+
+def _record(task, method, i, success, time_s):
+    return TrialRecord(
+        task=task,
+        method=method,
+        trial=i,
+        skill="novice",
+        seed=100_000 + i,
+        success=success,
+        cause="success" if success else "timeout",
+        time_s=time_s,
+        estop=False,
+        mean_g=0.0,
+        frac_g_above_0_5=0.0,
+        mean_abs_a_minus_a_tele=0.0,
+        operator_effort=1.0,
+    )
+
+
+def _records(methods):
+    # peg: factr 1/2, ours 2/2 (rescued trial 1), vr 0/2; cup: every method 2/2.
+    outcomes = {
+        ("peg_insert", "factr"): [(True, 10.0), (False, 60.0)],
+        ("peg_insert", "ours"): [(True, 12.0), (True, 20.0)],
+        ("peg_insert", "vr"): [(False, 60.0), (False, 60.0)],
+        ("cup_handover", "factr"): [(True, 10.0), (True, 14.0)],
+        ("cup_handover", "ours"): [(True, 9.0), (True, 14.0)],
+        ("cup_handover", "vr"): [(True, 11.0), (True, 15.0)],
+    }
+    return [
+        _record(task, method, i, *outcome)
+        for (task, method), trials in outcomes.items()
+        if method in methods
+        for i, outcome in enumerate(trials)
+    ]
+
+
+def test_the_report_has_the_paired_entry_section_and_table(tmp_path):
+    methods = ("factr", "ours", "vr")
+    config = EvalConfig(
+        tasks=("peg_insert", "cup_handover"), methods=methods, trials=2, out=tmp_path
+    )
+    data = write_report(config, _records(methods))
+    results = json.loads((tmp_path / "results.json").read_text(), parse_constant=_refuse)
+    paired = results["paired"]
+    assert data["paired"]["pooled"]["ours"]["rescued"] == 1
+    assert (paired["reference"], paired["horizon_s"]) == ("factr", 30.0)
+    assert set(paired["tasks"]) == {"peg_insert", "cup_handover"}
+    assert set(paired["tasks"]["peg_insert"]) == {"ours", "vr"}
+    peg_ours = paired["tasks"]["peg_insert"]["ours"]
+    assert (peg_ours["rescued"], peg_ours["lost"], peg_ours["mcnemar_p"]) == (1, 0, 0.5)
+    assert peg_ours["rmst_s"] == pytest.approx(16.0)
+    assert peg_ours["reference_rmst_s"] == pytest.approx(20.0)
+    assert peg_ours["paired_time_s"] == pytest.approx(2.0) and peg_ours["paired_trials"] == 1
+    peg_vr = paired["tasks"]["peg_insert"]["vr"]
+    assert peg_vr["time_mean_s"] is None and peg_vr["paired_time_s"] is None  # NaN: null
+    pooled = paired["pooled"]["vr"]
+    assert (pooled["trials"], pooled["successes"], pooled["lost"]) == (4, 2, 1)
+    assert pooled["mcnemar_p"] == 1.0
+    report = (tmp_path / "report.md").read_text()
+    assert "## Paired against factr" in report
+    assert report.index("## Table I") < report.index("## Paired") < report.index("## Beyond")
+    assert "| peg_insert | ours | 1/2 / 2/2 | 1 / 0 | 0.500 | 20.0 / 16.0 |" in report
+    assert "| pooled | vr | 3/4 / 2/4 | 0 / 1 | 1.000 |" in report
+    table = (tmp_path / "table.md").read_text()
+    assert table.index("| factr |") < table.index("**Paired against factr**")
+    assert "| pooled | ours | 3/4 / 4/4 | 1 / 0 | 0.500 |" in table
+
+
+def test_without_the_reference_there_is_no_paired_section(tmp_path):
+    methods = ("ours", "vr")
+    config = EvalConfig(
+        tasks=("peg_insert", "cup_handover"), methods=methods, trials=2, out=tmp_path
+    )
+    write_report(config, _records(methods))
+    assert "paired" not in json.loads((tmp_path / "results.json").read_text())
+    assert "Paired" not in (tmp_path / "report.md").read_text()
+    assert "Paired" not in (tmp_path / "table.md").read_text()
+    alone = EvalConfig(tasks=("peg_insert",), methods=("factr",), trials=2, out=tmp_path)
+    data = write_report(alone, _records(("factr",))[:2])
+    assert "paired" not in data and "Paired" not in (tmp_path / "report.md").read_text()
+
+
+def _refuse(constant):
+    raise ValueError(f"results.json holds {constant}, which is not JSON")

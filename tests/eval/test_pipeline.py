@@ -56,11 +56,19 @@ def test_every_output_exists_and_parses(demo):
             assert entry["trials"] == 2
             assert entry["attempts_mean"] >= 1.0
     assert len(results["trials"]) == len(TASKS) * len(COMPARED) * 2
-    blocks = (ev / "table.md").read_text().strip().split("\n\n")
+    table_i, paired = (ev / "table.md").read_text().split("**Paired against factr**")
+    blocks = table_i.strip().split("\n\n")
     tables = [b.splitlines() for b in blocks if b.startswith("|")]
     assert len(tables) == 2  # cup_handover in the paper's Group 2, peg_insert not the paper's
     for table in tables:
         assert [row.split("|")[1].strip() for row in table[2:]] == list(COMPARED)
+    # After Table I, the paired table: each task's other methods against factr, then pooled.
+    others = [m for m in COMPARED if m != "factr"]
+    cells = [row.split("|")[1:3] for row in paired.strip().splitlines()[2:]]
+    assert [(t.strip(), m.strip()) for t, m in cells] == [
+        (task, method) for task in (*TASKS, "pooled") for method in others
+    ]
+    assert set(results["paired"]["pooled"]) == set(others)
     rows = list(csv.reader((ev / "table.csv").read_text().splitlines()))
     assert [r[0] for r in rows[1:]] == list(COMPARED)
     tex = (ev / "table.tex").read_text()
@@ -68,7 +76,7 @@ def test_every_output_exists_and_parses(demo):
     for png in ("completion_time.png", "success_rate.png"):
         assert (ev / png).read_bytes()[:4] == b"\x89PNG"
     report = (ev / "report.md").read_text()
-    assert "Table I" in report and "AUROC" in report
+    assert "Table I" in report and "AUROC" in report and "## Paired against factr" in report
     peg = results["results"]["peg_insert"]
     assert peg["ours"]["mean_abs_a_minus_a_tele"] > 0.0  # the assisted path ran its actor
     assert peg["factr"]["mean_abs_a_minus_a_tele"] == 0.0 and peg["factr"]["mean_g"] == 0.0

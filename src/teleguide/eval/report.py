@@ -1,5 +1,6 @@
 """The result report: results.json, the paper's Table I (Markdown, CSV, LaTeX), the
-completion-time and success-rate figures, and report.md tying them together."""
+completion-time and success-rate figures, the paired comparison against ``factr``
+(eval/paired.py), and report.md tying them together."""
 
 from __future__ import annotations
 
@@ -12,6 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from teleguide.eval.paired import (
+    HORIZON_S,
+    REFERENCE,
+    paired_rows,
+    paired_summary,
+    pooled_rows,
+    statistics_table,
+)
 from teleguide.eval.protocol import EvalConfig, TrialRecord
 from teleguide.sim.tasks import GROUPS, group_of
 from teleguide.strict_json import dumps
@@ -184,15 +193,36 @@ def figures(results: dict, tasks: list[str], methods: list[str], out: Path) -> N
         plt.close(fig)
 
 
+PAIRED_TITLE = f"Paired against {REFERENCE}"
+PAIRED_NOTE = (
+    f"Trial i of a task pairs every method with {REFERENCE}: the same operator, seed and "
+    f"initial state. Rescued / lost: the trials only the method / only {REFERENCE} "
+    "completed; McNemar p: one-sided exact, that the method rescues more than it loses. "
+    f"RMST: the restricted mean time to success up to {HORIZON_S:.0f} s, a failure "
+    f"counting {HORIZON_S:.0f} s. SCT: success weighted by completion time against the "
+    "fastest success on the same trial among the methods evaluated here, so it depends on "
+    f"which ran. Paired time: the mean (method - {REFERENCE}) over the n trials both "
+    "completed. Pooled rows take all tasks' pairs together."
+)
+
+
 def write_report(config: EvalConfig, trials: list[TrialRecord]) -> dict:
     """Write every report file into ``config.out``; returns results.json's content."""
     out = Path(config.out)
     tasks, methods = list(config.tasks), list(config.methods)
     data = aggregate(trials)
     results = data["results"]
+    # Per task, then pooled per method. Without the reference, or without another method
+    # to set against it, nothing pairs: no paired entry or section.
+    records = [asdict(r) for r in trials]
+    rows = paired_rows(records) + pooled_rows(records) if REFERENCE in methods else []
+    paired = statistics_table(rows) if rows else None
+    if paired is not None:  # ahead of the long list of trials
+        data = {"results": results, "paired": paired_summary(records), "trials": data["trials"]}
     (out / "results.json").write_text(dumps(data, indent=2) + "\n")
     table = markdown_table(results, tasks, methods)
-    (out / "table.md").write_text(table + "\n")
+    paired_block = [] if paired is None else ["", f"**{PAIRED_TITLE}**", "", paired]
+    (out / "table.md").write_text("\n".join([table, *paired_block]) + "\n")
     (out / "table.csv").write_text(csv_table(results, tasks, methods))
     (out / "table.tex").write_text(latex_table(results, tasks, methods))
     figures(results, tasks, methods, out)
@@ -211,6 +241,10 @@ def write_report(config: EvalConfig, trials: list[TrialRecord]) -> dict:
         "",
         "![completion time](completion_time.png) ![success rate](success_rate.png)",
         "",
+    ]
+    if paired is not None:
+        lines += [f"## {PAIRED_TITLE}", "", PAIRED_NOTE, "", paired, ""]
+    lines += [
         "## Beyond the paper",
         "",
         "| task | method | e-stops | attempts | mean g | time g > 0.5 | "
