@@ -15,7 +15,6 @@ from teleguide.eval.paired import (
     mcnemar_one_sided,
     paired_rows,
     paired_summary,
-    paired_table,
     pooled_rows,
     read_trials,
     restricted_mean_time,
@@ -59,9 +58,8 @@ def test_rescued_lost_and_the_time_over_trials_both_completed(tmp_path):
         12.0
     )
     assert row.mean_g == pytest.approx(0.35)
-    assert "| peg | ours | 3/4, 12.00 s | 3/4, 14.00 s | -1.00 s | 1 / 1 | 0.35 |" in paired_table(
-        [row]
-    )
+    assert "| peg | ours | 3/4 / 3/4 | 1 / 1 | 0.750 | " in statistics_table([row])
+    assert statistics_table([row]).endswith("| -1.00 (2) | 12.0 ± 1.6 / 14.0 ± 4.2 | 0.35 |")
 
 
 def test_no_trial_both_completed_gives_no_paired_time():

@@ -223,22 +223,6 @@ def paired_summary(
     return {"reference": reference, "horizon_s": horizon, "tasks": tasks, "pooled": pooled}
 
 
-def paired_table(rows: list[PairedRow], reference: str = REFERENCE) -> str:
-    """The rows' success, time over successes, paired time, rescued / lost and mean g as
-    a Markdown table (the columns of docs/results.md)."""
-    lines = [
-        f"| task | method | {reference} | method | paired time | rescued / lost | mean g |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r.task} | {r.method} | {r.reference_successes}/{r.trials}, "
-            f"{r.reference_time_mean_s:.2f} s | {r.successes}/{r.trials}, {r.time_mean_s:.2f} s "
-            f"| {r.paired_time_s:+.2f} s | {r.rescued} / {r.lost} | {r.mean_g:.2f} |"
-        )
-    return "\n".join(lines)
-
-
 def _p(value: float) -> str:
     return f"{value:.1e}" if value < 0.001 else f"{value:.3f}"
 
@@ -253,8 +237,8 @@ def statistics_table(rows: list[PairedRow], reference: str = REFERENCE) -> str:
     lines = [
         f"| task | method | successes {reference} / method | rescued / lost | McNemar p | "
         f"RMST (s) {reference} / method | SCT {reference} / method | paired time (s, n) | "
-        f"time over successes (s) {reference} / method |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"time over successes (s) {reference} / method | mean g |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         paired = "-" if not r.paired_trials else f"{r.paired_time_s:+.2f} ({r.paired_trials})"
@@ -263,6 +247,6 @@ def statistics_table(rows: list[PairedRow], reference: str = REFERENCE) -> str:
             f"{r.successes}/{r.trials} | {r.rescued} / {r.lost} | {_p(r.mcnemar_p)} | "
             f"{r.reference_rmst_s:.1f} / {r.rmst_s:.1f} | {r.reference_sct:.2f} / {r.sct:.2f} | "
             f"{paired} | {_time(r.reference_time_mean_s, r.reference_time_std_s)} / "
-            f"{_time(r.time_mean_s, r.time_std_s)} |"
+            f"{_time(r.time_mean_s, r.time_std_s)} | {r.mean_g:.2f} |"
         )
     return "\n".join(lines)
