@@ -1,5 +1,5 @@
 """One command line: ``teleguide demo | teleop | calibrate | tasks | methods | collect |
-collect-hw | inspect | train | score | evaluate | replay``.
+collect-hw | inspect | train | score | evaluate | sweep | replay``.
 
 Each command takes its stage's config whole (tyro builds the flags from the frozen
 dataclass), and every refusal of the library, a :class:`teleguide.errors.TeleguideError`,
@@ -19,6 +19,7 @@ import tyro
 
 from teleguide.errors import CheckpointError, DatasetError, TeleguideError, check_name
 from teleguide.eval.protocol import EvalConfig
+from teleguide.eval.sweep import SweepConfig
 from teleguide.learn.config import LearnConfig
 from teleguide.sim.collect import CollectConfig
 from teleguide.strict_json import dumps
@@ -93,6 +94,15 @@ def evaluate(
     trials_run = run(config)
     data = write_report(config, trials_run)
     print(markdown_table(data["results"], list(config.tasks), list(config.methods)))
+
+
+def sweep(config: Annotated[SweepConfig, Whole] = SweepConfig()) -> None:
+    """A grid of guidance settings (laws x risks x K_max), each ``ours`` against one
+    ``factr`` run on the same validation trials (resumable); writes and prints OUT/sweep.md
+    (per task and pooled: rescued / lost with McNemar's p, RMST, SCT, paired time)."""
+    from teleguide.eval.sweep import sweep as run
+
+    print(run(config))
 
 
 def teleop(
@@ -422,6 +432,7 @@ COMMANDS: dict[str, Callable[..., None]] = {
     "train": train,
     "score": score,
     "evaluate": evaluate,
+    "sweep": sweep,
     "replay": replay,
 }
 
