@@ -97,6 +97,63 @@ def test_bad_configs_are_rejected():
         {"n_uniform": 0, "n_perturbed": 0},
         {"polyak": 1.0},
         {"heldout_fraction": 0.0},
+        {"actor_objective": "ddpg"},
+        {"awr_temperature": 0.0},
+        {"awr_expectile": 1.0},
     ):
         with pytest.raises(ConfigError):
             LearnConfig(**kwargs)
+
+
+def _bandit(n: int, act: int, seed: int = 0) -> dict[str, torch.Tensor]:
+    """One-step episodes: from each state the data hold a good action (+0.5 on every
+    axis, success) and a bad one (-0.5, failure), equally often."""
+    g = torch.Generator().manual_seed(seed)
+    s = torch.randn(n, 6, generator=g)
+    good = torch.rand(n, generator=g) < 0.5
+    u = torch.where(good[:, None], 0.5, -0.5).expand(n, act).clone()
+    r = torch.where(good, 1.0, -1.0)
+    ones = torch.ones(n)
+    return {"s": s, "u": u, "s2": s, "u2": u, "r": r, "done": ones, "y": (~good).float()}
+
+
+def _awr_actor_mean(temperature: float, steps: int = 300) -> float:
+    torch.manual_seed(0)
+    config = LearnConfig(
+        hidden=64,
+        depth=2,
+        alpha=0.0,
+        n_uniform=1,
+        n_perturbed=0,
+        target_period=20,
+        critic_lr=1e-3,
+        actor_lr=1e-3,
+        actor_objective="awr",
+        awr_temperature=temperature,
+        awr_expectile=0.5,
+    )
+    model = Model(6, 2, 64, 2, config.q_bound, value=True)
+    learner = CQL(model, config)
+    data = _bandit(2048, 2)
+    g = torch.Generator().manual_seed(1)
+    for _ in range(steps):
+        idx = torch.randint(2048, (128,), generator=g)
+        critic, actor = learner.update({k: v[idx] for k, v in data.items()}, g)
+    assert np.isfinite(critic.value) and critic.value > 0 and np.isfinite(actor.q_term)
+    with torch.no_grad():
+        return float(model.actor(_bandit(512, 2, seed=5)["s"]).mean())
+
+
+def test_the_advantage_weighted_actor_follows_the_actions_that_succeeded():
+    # A = Q - V is about +1 for the good action and -1 for the bad one: at T = 1 the good
+    # one weighs e^2 times more, and the regression's mean moves toward +0.5 (to 0.38);
+    # at a temperature so high that every weight is alike it is behaviour cloning (0).
+    weighted, cloned = _awr_actor_mean(1.0), _awr_actor_mean(1e4)
+    print(f"actor mean: T=1 {weighted:.3f}, T=1e4 {cloned:.3f}")
+    assert weighted > 0.25 and abs(cloned) < 0.1
+
+
+def test_the_awr_actor_needs_a_state_value():
+    config = LearnConfig(hidden=16, depth=2, actor_objective="awr")
+    with pytest.raises(ConfigError, match="state value"):
+        CQL(Model(4, 2, 16, 2, config.q_bound), config)

@@ -220,3 +220,21 @@ def test_a_model_with_a_failure_ensemble_trains_scores_and_loads(collected, tmp_
     assert model.critic.ensemble is not None and model.critic.ensemble.members == 3
     plain = train(collected, tmp_path / "plain", tiny, progress=False)
     assert plain["risk"] == "combined" and "aux_ensemble" not in plain["risks"]
+
+
+def test_an_advantage_weighted_actor_trains_resumes_and_loads(collected, tmp_path, tiny):
+    from teleguide.learn.checkpoint import load
+    from teleguide.learn.export import NumpyModel
+
+    awr = replace(tiny, actor_objective="awr")
+    train(collected, tmp_path / "full", awr, progress=False)
+    rows = list(csv.DictReader((tmp_path / "full" / "losses.csv").read_text().splitlines()))
+    assert all(float(r["critic_value"]) > 0 for r in rows)
+    model, _, _ = load(tmp_path / "full")
+    assert model.critic.value is not None
+    NumpyModel.load(tmp_path / "full")  # the real-time model needs no V: it loads
+    train(collected, tmp_path / "resumed", replace(awr, steps=10), progress=False)
+    train(collected, tmp_path / "resumed", awr, progress=False)
+    a, b = _weights(tmp_path / "full"), _weights(tmp_path / "resumed")
+    assert any(k.startswith("critic.value.") for k in a)
+    assert all(torch.equal(a[k], b[k]) for k in a)

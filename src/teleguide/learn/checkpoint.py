@@ -47,6 +47,7 @@ def build_model(info: dict) -> Model:
         depth=learn["depth"],
         q_bound=info["q_bound"],
         ensemble=int(learn.get("ensemble", 0)),  # checkpoints before the ensemble: none
+        value=learn.get("actor_objective", "q") == "awr",  # older checkpoints: the q actor
     )
 
 

@@ -45,6 +45,17 @@ class LearnConfig:
     actor_lr: float = 1e-4
     lambda_anchor: float = 0.3
     beta: float = 1e-3
+    # The actor's objective, the direction the assistance renders: "q", the paper's (above),
+    # or "awr", advantage-weighted regression on the data actions (IQL's extraction:
+    # Kostrikov et al. 2022): ||pi(s) - u||^2 weighted by min(exp(A / awr_temperature),
+    # awr_max_weight) over the batch's mean weight, A = min(Q1, Q2)(s, u) - V(s), with V(s)
+    # fitted to the target critic's Q(s, u) by expectile regression at awr_expectile. It
+    # never asks the critic about actions off the data, where the conservative term pushes
+    # the values down and the "q" actor learnt no corrective direction (docs/results.md).
+    actor_objective: Literal["q", "awr"] = "q"
+    awr_temperature: float = 1.0  # Q units (rewards +-1 per frame): A of +1 weighs e times more
+    awr_max_weight: float = 20.0  # caps exp(A / T), so that a few frames cannot take the batch
+    awr_expectile: float = 0.7  # V's expectile of Q(s, u) over the data's actions (0.5: mean)
     # Calibration: Q_min, Q_max at robust quantiles of Q(s, a_data) over the training
     # set; tau at a low quantile of the normalised score over successful trajectories.
     q_low_quantile: float = 0.02
@@ -126,6 +137,10 @@ class LearnConfig:
         need(0.0 <= self.false_alarm_target < 1.0, "false_alarm_target", "in [0, 1)")
         need(0.0 <= self.calibration_fraction < 1.0, "calibration_fraction", "in [0, 1)")
         need(self.split in ("heldout", "validation"), "split", "heldout or validation")
+        need(self.actor_objective in ("q", "awr"), "actor_objective", "q or awr")
+        need(self.awr_temperature > 0, "awr_temperature", "> 0")
+        need(self.awr_max_weight >= 1, "awr_max_weight", ">= 1")
+        need(0.0 < self.awr_expectile < 1.0, "awr_expectile", "in (0, 1)")
 
     @property
     def q_bound(self) -> float:

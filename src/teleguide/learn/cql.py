@@ -12,11 +12,17 @@ Critic, per Q head k::
     L_cons  = logsumexp_a Q_k(s, a) - Q_k(s, u)                   (importance sampled)
     L_fail  = BCE(sigmoid(g(s, u)), y)
     L_ens   = mean_m sum_b w_bm BCE(sigmoid(g_m(s, u)), y) / sum_b w_bm   (with an ensemble)
-    L       = L_bell + alpha * L_cons + lambda_fail * (L_fail + L_ens)
+    L_V     = |tau - 1(d < 0)| d^2,  d = min_k Qbar_k(s, u) - V(s)   (with the awr actor)
+    L       = L_bell + alpha * L_cons + lambda_fail * (L_fail + L_ens) + L_V
 
-Actor::
+Actor, ``actor_objective`` "q" (the paper's)::
 
     L_pi = -Q(s, pi(s)) / mean|Q| + lambda_anchor ||pi(s) - u||^2 + beta ||pi(s)||^2
+
+or "awr" (advantage-weighted regression on the data actions)::
+
+    w    = min(exp((min_k Q_k(s, u) - V(s)) / T), w_max)
+    L_pi = sum_b w_b ||pi(s_b) - u_b||^2 / sum_b w_b + beta ||pi(s)||^2
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ from dataclasses import dataclass
 import torch
 from torch.nn import functional
 
+from teleguide.errors import ConfigError
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.networks import Model
 
@@ -47,6 +54,7 @@ class CriticLosses:
     q_data: float  # mean Q(s, a_data)
     q_sampled: float  # mean Q over the sampled (mostly out-of-distribution) actions
     ensemble_fail: float  # the failure ensemble's bootstrap-weighted BCE (0 without one)
+    value: float  # V's expectile loss (0 without the awr actor)
 
 
 @dataclass(frozen=True)
@@ -54,8 +62,8 @@ class ActorLosses:
     """One actor update's terms."""
 
     total: float
-    q_term: float
-    anchor: float
+    q_term: float  # the direction: -Q / mean|Q| (q), or the weighted regression (awr)
+    anchor: float  # ||pi - u||^2, unweighted
     regulariser: float
 
 
@@ -63,6 +71,11 @@ class CQL:
     """Critic and actor updates for a :class:`Model`, with the target critic."""
 
     def __init__(self, model: Model, config: LearnConfig) -> None:
+        if (config.actor_objective == "awr") != (model.critic.value is not None):
+            raise ConfigError(
+                f"actor_objective {config.actor_objective!r} needs a critic "
+                f"{'with' if config.actor_objective == 'awr' else 'without'} a state value"
+            )
         self.model, self.config = model, config
         self.target = copy.deepcopy(model.critic).requires_grad_(False)
         self.critic_opt = torch.optim.Adam(model.critic.parameters(), lr=config.critic_lr)
@@ -116,6 +129,13 @@ class CQL:
             )
             ensemble_fail = ((weight * losses).sum(1) / weight.sum(1).clamp_min(1.0)).mean()
             total = total + c.lambda_fail * ensemble_fail
+        value_loss = torch.zeros(())
+        if critic.value is not None:
+            with torch.no_grad():
+                q_target = torch.minimum(*self.target(s, u)[:2]).float()
+            d = q_target - critic.state_value(s).float()
+            value_loss = ((c.awr_expectile - (d < 0).float()).abs() * d.pow(2)).mean()
+            total = total + value_loss
         terms = CriticLosses(
             total=_item(total),
             bellman=_item(bellman),
@@ -124,6 +144,7 @@ class CQL:
             q_data=_item(torch.minimum(q1, q2).mean()),
             q_sampled=_item(torch.minimum(qs1, qs2).mean()),
             ensemble_fail=_item(ensemble_fail),
+            value=_item(value_loss),
         )
         return total, terms
 
@@ -132,12 +153,22 @@ class CQL:
         c = self.config
         s, u = batch["s"], batch["u"]
         pi = self.model.actor(s)
+        anchor = (pi.float() - u).pow(2).sum(-1)
+        regulariser = pi.float().pow(2).sum(-1).mean()
+        if c.actor_objective == "awr":
+            with torch.no_grad():
+                q = torch.minimum(*self.model.critic(s, u)[:2]).float()
+                advantage = q - self.model.critic.state_value(s).float()
+                w = torch.exp(advantage / c.awr_temperature).clamp(max=c.awr_max_weight)
+            q_term = (w * anchor).sum() / w.sum()
+            total = q_term + c.beta * regulariser
+            terms = (total, q_term, anchor.mean(), regulariser)
+            return total, ActorLosses(*(_item(x) for x in terms))
         q1, q2, _ = self.model.critic(s, pi)
         q = torch.minimum(q1, q2).float()
         scale = q.abs().mean().detach().clamp_min(1e-3)
         q_term = -(q / scale).mean()
-        anchor = (pi.float() - u).pow(2).sum(-1).mean()
-        regulariser = pi.float().pow(2).sum(-1).mean()
+        anchor = anchor.mean()
         total = q_term + c.lambda_anchor * anchor + c.beta * regulariser
         return total, ActorLosses(*(_item(x) for x in (total, q_term, anchor, regulariser)))
 

@@ -101,7 +101,8 @@ class FailureEnsemble(nn.Module):
 class Critic(nn.Module):
     """``Q1, Q2`` on separate trunks over ``(s, a)`` (normalised inside), bounded to
     ``+-q_bound``; the failure head reads the first trunk's last hidden layer. With
-    ``ensemble`` members, a :class:`FailureEnsemble` beside them."""
+    ``ensemble`` members, a :class:`FailureEnsemble` beside them; with ``value``, a state
+    value ``V(s)`` on a trunk of its own (the baseline of the advantage-weighted actor)."""
 
     def __init__(
         self,
@@ -111,6 +112,7 @@ class Critic(nn.Module):
         depth: int,
         q_bound: float,
         ensemble: int = 0,
+        value: bool = False,
     ):
         super().__init__()
         self.q_bound = float(q_bound)
@@ -121,6 +123,14 @@ class Critic(nn.Module):
         self.ensemble = (
             FailureEnsemble(obs_dim + act_dim, hidden, depth - 1, ensemble) if ensemble else None
         )
+        self.value = mlp(obs_dim, hidden, depth, 1) if value else None
+
+    def state_value(self, s: torch.Tensor) -> torch.Tensor:
+        """``V(s)`` for normalised observations, bounded to ``+-q_bound`` as Q is."""
+        if self.value is None:
+            raise ValueError("this critic has no state value (LearnConfig.actor_objective q)")
+        b = self.q_bound
+        return b * torch.tanh(self.value(s).squeeze(-1) / b)
 
     def members(self, s: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """The ensemble's failure logits ``(members, batch)``."""
@@ -163,11 +173,12 @@ class Model(nn.Module):
         depth: int,
         q_bound: float,
         ensemble: int = 0,
+        value: bool = False,
     ):
         super().__init__()
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.norm = Normalizer(obs_dim, act_dim)
-        self.critic = Critic(obs_dim, act_dim, hidden, depth, q_bound, ensemble)
+        self.critic = Critic(obs_dim, act_dim, hidden, depth, q_bound, ensemble, value)
         self.actor = Actor(obs_dim, act_dim, hidden, depth)
 
     @torch.no_grad()

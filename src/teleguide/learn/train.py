@@ -131,6 +131,7 @@ LOSS_COLUMNS = [
     "step",
     *(f"critic_{k}" for k in ("total", "bellman", "conservative", "fail", "q_data", "q_sampled")),
     "critic_ensemble_fail",
+    "critic_value",
     *(f"actor_{k}" for k in ("total", "q_term", "anchor", "regulariser")),
 ]
 
@@ -193,6 +194,7 @@ def _setup(
         depth=config.depth,
         q_bound=config.q_bound,
         ensemble=config.ensemble,
+        value=config.actor_objective == "awr",
     ).to(device)
     model.norm.fit(
         torch.as_tensor(train_t.observations, device=device),
