@@ -59,7 +59,7 @@ def test_rescued_lost_and_the_time_over_trials_both_completed(tmp_path):
     )
     assert row.mean_g == pytest.approx(0.35)
     assert "| peg | ours | 3/4 / 3/4 | 1 / 1 | 0.750 | " in statistics_table([row])
-    assert statistics_table([row]).endswith("| -1.00 (2) | 12.0 ± 1.6 / 14.0 ± 4.2 | 0.35 |")
+    assert statistics_table([row]).endswith("| -1.00 (2) | 12.0 ± 1.6 / 14.0 ± 4.2 | 0.35 | nan |")
 
 
 def test_no_trial_both_completed_gives_no_paired_time():

@@ -47,6 +47,7 @@ def test_every_output_exists_and_parses(demo):
                 "estops",
                 "causes",
                 "mean_g",
+                "mean_g_final",
                 "frac_g_above_0_5",
                 "mean_abs_a_minus_a_tele",
                 "operator_effort",
@@ -80,6 +81,8 @@ def test_every_output_exists_and_parses(demo):
     peg = results["results"]["peg_insert"]
     assert peg["ours"]["mean_abs_a_minus_a_tele"] > 0.0  # the assisted path ran its actor
     assert peg["factr"]["mean_abs_a_minus_a_tele"] == 0.0 and peg["factr"]["mean_g"] == 0.0
+    for r in results["trials"]:  # the intensity over the last second: within [0, 1], or 0
+        assert 0.0 <= r["mean_g_final"] <= 1.0 and (r["method"] == "ours" or not r["mean_g_final"])
     assert results["results"]["peg_insert"]["vr"]["operator_effort"] is None  # nothing held
     assert results["results"]["peg_insert"]["factr"]["operator_effort"] > 0
 

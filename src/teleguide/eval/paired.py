@@ -64,6 +64,7 @@ class PairedRow:
     reference_time_mean_s: float
     reference_time_std_s: float
     mean_g: float
+    mean_g_final: float  # mean intensity over the trials' last second (NaN: not recorded)
 
     def statistics(self) -> dict[str, Any]:
         """The numbers, without the task and method they belong to (for results.json)."""
@@ -183,6 +184,7 @@ def _row(task: str, method: str, pairs: list[Pair], horizon: float) -> PairedRow
         reference_time_mean_s=_mean(ref_times),
         reference_time_std_s=_std(ref_times),
         mean_g=_mean([a["mean_g"] for a in ours]),
+        mean_g_final=_mean([a.get("mean_g_final", math.nan) for a in ours]),
     )
 
 
@@ -237,8 +239,8 @@ def statistics_table(rows: list[PairedRow], reference: str = REFERENCE) -> str:
     lines = [
         f"| task | method | successes {reference} / method | rescued / lost | McNemar p | "
         f"RMST (s) {reference} / method | SCT {reference} / method | paired time (s, n) | "
-        f"time over successes (s) {reference} / method | mean g |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"time over successes (s) {reference} / method | mean g | g, last second |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         paired = "-" if not r.paired_trials else f"{r.paired_time_s:+.2f} ({r.paired_trials})"
@@ -247,6 +249,6 @@ def statistics_table(rows: list[PairedRow], reference: str = REFERENCE) -> str:
             f"{r.successes}/{r.trials} | {r.rescued} / {r.lost} | {_p(r.mcnemar_p)} | "
             f"{r.reference_rmst_s:.1f} / {r.rmst_s:.1f} | {r.reference_sct:.2f} / {r.sct:.2f} | "
             f"{paired} | {_time(r.reference_time_mean_s, r.reference_time_std_s)} / "
-            f"{_time(r.time_mean_s, r.time_std_s)} | {r.mean_g:.2f} |"
+            f"{_time(r.time_mean_s, r.time_std_s)} | {r.mean_g:.2f} | {r.mean_g_final:.2f} |"
         )
     return "\n".join(lines)

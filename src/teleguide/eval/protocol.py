@@ -38,6 +38,7 @@ from teleguide.strict_json import dumps
 from teleguide.teleop.registry import METHODS, get_method
 
 EVAL_SEED = 100_000  # operators and initial states disjoint from collections
+FINAL_FRAMES = 25  # the trial's last second at 25 frames/s: its final approach
 
 
 @dataclass(frozen=True)
@@ -135,6 +136,9 @@ class TrialRecord:
     cue_yield: float = 0.0  # 1/s, the operators' yield to a felt cue
     attempts: int = 1  # tries at the task (1 + the recoverable misses retried)
     time_limit: float = 30.0  # s the trial was given
+    # Mean intensity over the trial's last second, the final approach: the peg going in,
+    # the cup set down. Guidance that helps must be on there, not only after a failure.
+    mean_g_final: float = float("nan")
 
     @property
     def key(self) -> str:
@@ -201,9 +205,10 @@ def run_trial(job: TrialJob) -> tuple[TrialRecord, TrialFrames | None]:
         tele = np.concatenate([f[f"action.{s}_joint.vel"] for s in action_slices()], 1)
         actor = f["assist.a_assist"][:, joints]
         mean_g, above = float(g.mean()), float(np.mean(g > 0.5))
+        mean_g_final = float(g[-FINAL_FRAMES:].mean())
         departure = float(np.abs(actor - tele).mean())
     else:
-        mean_g = above = departure = 0.0
+        mean_g = above = departure = mean_g_final = 0.0
     record = TrialRecord(
         task=job.task,
         method=job.method,
@@ -218,6 +223,7 @@ def run_trial(job: TrialJob) -> tuple[TrialRecord, TrialFrames | None]:
         frac_g_above_0_5=above,
         mean_abs_a_minus_a_tele=departure,
         operator_effort=episode.operator_effort,
+        mean_g_final=mean_g_final,
         cue_yield=job.cue_yield,
         attempts=episode.attempts,
         time_limit=job.time_limit,

@@ -54,6 +54,7 @@ def aggregate(trials: list[TrialRecord]) -> dict:
             "estops": sum(r.estop for r in rows),
             "causes": dict(Counter(r.cause for r in rows if not r.success).most_common()),
             "mean_g": _mean([r.mean_g for r in rows]),
+            "mean_g_final": _mean([r.mean_g_final for r in rows]),
             "frac_g_above_0_5": _mean([r.frac_g_above_0_5 for r in rows]),
             "mean_abs_a_minus_a_tele": _mean([r.mean_abs_a_minus_a_tele for r in rows]),
             "operator_effort": _mean([r.operator_effort for r in rows]),
@@ -247,16 +248,16 @@ def write_report(config: EvalConfig, trials: list[TrialRecord]) -> dict:
     lines += [
         "## Beyond the paper",
         "",
-        "| task | method | e-stops | attempts | mean g | time g > 0.5 | "
+        "| task | method | e-stops | attempts | mean g | g over the last second | time g > 0.5 | "
         "mean abs(a - a_tele) (rad/s) | operator effort (Nm² s) | failure causes |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for task in tasks:
         for method in methods:
             e = results[task][method]
             lines.append(
                 f"| {task} | {method} | {e['estops']} | {e['attempts_mean']:.2f} | "
-                f"{e['mean_g']:.2f} | "
+                f"{e['mean_g']:.2f} | {e['mean_g_final']:.2f} | "
                 f"{e['frac_g_above_0_5']:.0%} | {e['mean_abs_a_minus_a_tele']:.3f} | "
                 f"{e['operator_effort']:.1f} | {e['causes']} |"
             )
