@@ -48,7 +48,9 @@ class TowardAligned:
 def _distance_after(model, seconds=1.5) -> tuple[float, float]:
     platform, session = make_sim_session("factr")
     gains = {s: platform.couplings[s].gain for s in ("left", "right")}
-    guidance = Guidance(model, GuidanceConfig(dt_s=platform.dt), action_slices(), gains)
+    guidance = Guidance(
+        model, GuidanceConfig(dt_s=platform.dt, law="attractor"), action_slices(), gains
+    )
     method = Guided(session.method, guidance, platform.dt)
     session.method = method
 

@@ -99,7 +99,8 @@ def test_every_law_and_the_fitted_warning_run_in_closed_loop(tiny_model, law):
     paper = run_episode(
         "peg_insert", "ours_paper", "novice", 3, model=tiny_model, guidance=guidance
     )
-    default = run_episode("peg_insert", "ours", "novice", 3, model=tiny_model)
+    attractor = GuidanceConfig(law="attractor")
+    default = run_episode("peg_insert", "ours", "novice", 3, model=tiny_model, guidance=attractor)
     np.testing.assert_array_equal(
         paper.frames["assist.tau_guide"], default.frames["assist.tau_guide"]
     )

@@ -151,7 +151,7 @@ def test_non_finite_anything_gives_finite_torque_that_decays_to_zero(
 
 
 def test_stale_policy_output_decays_to_zero():
-    config = GuidanceConfig()
+    config = GuidanceConfig(law="attractor")  # it pulls a leader at rest
     g = Guidance(StubModel(0.0, np.full(16, 1.0)), config, SLICES, GAINS)
     g.policy_tick(0.0, np.zeros(10), np.zeros(16))
     taus = _run(g, 400, [np.zeros((2, 7))])  # 0.8 s with no new policy output

@@ -80,7 +80,12 @@ class GuidanceConfig:
     dt_pi: float = 0.04  # s
     dt_s: float = 0.002  # s
     fixed_g: float | None = None  # constant intensity (the ours_const_g ablation)
-    law: Law = "attractor"  # the torque law on the leaders (module docstring)
+    # The torque law on the leaders (module docstring). "anisotropic", chosen on validation
+    # operators (seeds 70000-70019, four tasks, docs/results.md): with it ours completed 54
+    # of 80 trials against factr's 50, where the paper's attractor at this K_max lost 14
+    # and rescued 8, and the correction law lost 49. It only resists, never pushes.
+    # (ours_paper keeps the attractor.)
+    law: Law = "anisotropic"
     risk: RiskSource = "q"  # what sets the intensity g (module docstring)
     # Slope of g per unit of logit of the warning above its alarm: g reaches 0.46 at odds
     # e times the alarm's, 0.76 at e^2 (with "warning" or "max").
