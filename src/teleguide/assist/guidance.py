@@ -195,6 +195,8 @@ class Guidance:
         self._dq_des = np.zeros_like(self._torque)
         self._correction = np.zeros_like(self._torque)  # leader rad/s, per arm
         self._unit = np.zeros_like(self._torque)  # the correction's direction, unit rows
+        self._scratch = np.zeros_like(self._torque)
+        self._along = np.zeros((len(SIDES), 1))  # the leader's speed along the correction
         self._law = {
             "attractor": self._attractor,
             "correction": self._correction_law,
@@ -277,9 +279,14 @@ class Guidance:
         want += k_v * self._correction
 
     def _anisotropic(self, k_v: float, dq: np.ndarray, want: np.ndarray) -> None:
-        against = np.minimum(np.einsum("ij,ij->i", dq, self._unit), 0.0)  # per arm, <= 0
         np.multiply(dq, -self.config.D_0, out=want)
-        want -= (k_v * against)[:, None] * self._unit
+        # u . dq_l per arm (einsum, not vecdot: its sums are the ones the law was chosen with)
+        along = np.einsum("ij,ij->i", dq, self._unit, out=self._along[:, 0])
+        if min(along.tolist()) < 0.0:  # an arm moves against its correction: resist that part
+            np.minimum(self._along, 0.0, out=self._along)
+            self._along *= k_v
+            np.multiply(self._along, self._unit, out=self._scratch)
+            want -= self._scratch
 
     def servo_tick(self, t: float, dq_leader: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Guidance torque per leader (Nm), bounded in size and rate."""
