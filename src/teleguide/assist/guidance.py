@@ -234,13 +234,13 @@ class Guidance:
         out.g = c.fixed_g if c.fixed_g is not None else self._intensity(q_norm, risk, out)
         step = self._leader_reference(a_assist[self._joints])
         self._dq_des[:] = step.reshape(self._dq_des.shape)
-        # What the actor would do differently from the operator, on the leader.
-        self._correction[:] = self._leader_reference(
-            a_assist[self._joints] - a[self._joints]
-        ).reshape(self._correction.shape)
-        norm = np.sqrt(np.einsum("ij,ij->i", self._correction, self._correction))
-        np.divide(self._correction, norm[:, None], out=self._unit, where=norm[:, None] > 0)
-        self._unit[norm == 0] = 0.0
+        if c.law != "attractor":  # what the actor would do differently, on the leader
+            self._correction[:] = self._leader_reference(
+                a_assist[self._joints] - a[self._joints]
+            ).reshape(self._correction.shape)
+            norm = np.sqrt(np.einsum("ij,ij->i", self._correction, self._correction))
+            self._unit[:] = 0.0  # an arm with no correction resists nothing
+            np.divide(self._correction, norm[:, None], out=self._unit, where=norm[:, None] > 0)
         n = N_JOINTS
         out.dq_des = {side: step[n * i : n * i + n] for i, side in enumerate(SIDES)}
         self.output = out

@@ -38,7 +38,7 @@ def _validation_eval() -> EvalConfig:
         methods=(ASSISTED,),
         trials=20,
         seed=VALIDATION_SEED,
-        models=Path("runs/warn/models"),
+        models=Path("runs/models"),  # as teleguide evaluate's examples
     )
 
 
