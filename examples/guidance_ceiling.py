@@ -71,6 +71,7 @@ class GoalSeekingActor:
         self.calibration, self.warning = model.calibration, model.warning
         self.obs_dim, self.act_dim = model.obs_dim, model.act_dim
         self.observation_keys = model.observation_keys
+        self.directions = ("actor",)
         self.kin = ArmKinematics(SceneConfig().follower)
         self._n_state = len(state_names())
         self._features = get_task(task).feature_names()
@@ -89,7 +90,9 @@ class GoalSeekingActor:
             out[action_slices()[side]] += step
         return out
 
-    def evaluate(self, s: np.ndarray, a: np.ndarray, failure: bool = True):
+    def evaluate(
+        self, s: np.ndarray, a: np.ndarray, failure: bool = True, direction: str = "actor"
+    ):
         """The critic's score of ``a`` and the goal-seeking action (batch first)."""
         q, p, _ = self.model.evaluate(s, a, failure)
         act = np.asarray(a, dtype=np.float64) + np.stack([self.correction(x) for x in s])

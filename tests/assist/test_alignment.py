@@ -37,8 +37,9 @@ class TowardAligned:
     calibration = _Calibration()
     obs_dim, act_dim = 60, 16
     observation_keys = (STATE, ENVIRONMENT)
+    directions = ("actor",)
 
-    def evaluate(self, s, a, failure=True):
+    def evaluate(self, s, a, failure=True, direction="actor"):
         pi = np.zeros((len(s), 16))
         for side, cols in action_slices().items():
             pi[:, cols] = 2.0 * (ALIGNED[side] - s[:, FOLLOWER_POS[side]])

@@ -3,6 +3,8 @@ into a dataset with the assist features."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -114,3 +116,26 @@ def test_the_checkpoint_carries_its_fitted_warning(tiny_model):
     warning = NumpyModel.load(tiny_model).warning
     assert warning is not None
     assert warning.threshold == json.loads((tiny_model / "risk.json").read_text())["threshold"]
+
+
+def test_the_chunk_direction_runs_in_closed_loop_and_the_paper_row_ignores_it(
+    collected, tmp_path, tiny_learn
+):
+    from teleguide.learn.train import train
+
+    config = tiny_learn(steps=20, log_every=5, save_every=10, chunk_frames=3, chunk_steps=15)
+    train(collected, tmp_path / "chunk", config, progress=False)
+    chunk = GuidanceConfig(direction="chunk", law="attractor")
+    model = tmp_path / "chunk"
+    episode = run_episode("peg_insert", "ours", "novice", 3, model=model, guidance=chunk)
+    f = episode.frames
+    assert np.isfinite(f["assist.tau_guide"]).all()
+    assert np.abs(f["assist.tau_guide"]).max() <= chunk.tau_max
+    actor = run_episode(
+        "peg_insert", "ours", "novice", 3, model=model, guidance=replace(chunk, direction="actor")
+    )
+    assert not np.array_equal(f["assist.a_assist"], actor.frames["assist.a_assist"])
+    paper = run_episode("peg_insert", "ours_paper", "novice", 3, model=model, guidance=chunk)
+    np.testing.assert_array_equal(
+        paper.frames["assist.tau_guide"], actor.frames["assist.tau_guide"]
+    )

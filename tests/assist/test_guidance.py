@@ -61,8 +61,9 @@ class StubModel:
 
     obs_dim, act_dim = 10, 16
     observation_keys = ("observation.state",)
+    directions = ("actor",)
 
-    def evaluate(self, s, a, failure=True):
+    def evaluate(self, s, a, failure=True, direction="actor"):
         q = np.full(len(s), self.q_norm)
         p = np.full(len(s), self.p_fail) if failure else None
         return q, p, np.tile(self.action, (len(s), 1))
@@ -300,3 +301,10 @@ def test_a_warning_risk_without_a_fitted_warning_is_refused():
             SLICES,
             GAINS,
         )
+
+
+def test_the_chunk_direction_needs_a_model_that_has_it():
+    with pytest.raises(ConfigError, match="chunk-frames"):
+        Guidance(StubModel(0.5, np.zeros(16)), GuidanceConfig(direction="chunk"), SLICES, GAINS)
+    with pytest.raises(ConfigError, match="actor"):
+        GuidanceConfig(direction="diffusion")  # type: ignore[arg-type]

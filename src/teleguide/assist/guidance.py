@@ -58,6 +58,8 @@ Law = Literal["attractor", "correction", "anisotropic"]
 LAWS: tuple[Law, ...] = get_args(Law)
 RiskSource = Literal["q", "warning", "max"]
 RISK_SOURCES: tuple[RiskSource, ...] = get_args(RiskSource)
+Direction = Literal["actor", "chunk"]
+DIRECTIONS: tuple[Direction, ...] = get_args(Direction)
 
 
 @dataclass(frozen=True)
@@ -87,6 +89,11 @@ class GuidanceConfig:
     # (ours_paper keeps the attractor.)
     law: Law = "anisotropic"
     risk: RiskSource = "q"  # what sets the intensity g (module docstring)
+    # Where a_assist comes from: "actor", the paper's (the model's actor, trained with
+    # LearnConfig.actor_objective), or "chunk", the chunk critic's choice among the
+    # behaviour prior's draws and the operator's own command (a model trained with
+    # LearnConfig.chunk_frames > 0; learn/chunk.py).
+    direction: Direction = "actor"
     # Slope of g per unit of logit of the warning above its alarm: g reaches 0.46 at odds
     # e times the alarm's, 0.76 at e^2 (with "warning" or "max").
     kappa_warning: float = 1.0
@@ -94,6 +101,7 @@ class GuidanceConfig:
     def __post_init__(self) -> None:
         check_name("guidance law", self.law, LAWS)
         check_name("guidance risk", self.risk, RISK_SOURCES)
+        check_name("guidance direction", self.direction, DIRECTIONS)
         if not (math.isfinite(self.kappa_warning) and self.kappa_warning > 0):
             raise ConfigError(f"GuidanceConfig.kappa_warning must be > 0; got {self.kappa_warning}")
         if not 0 <= self.K_min <= self.K_max or self.D_0 < 0:
@@ -171,6 +179,12 @@ class Guidance:
         self.tau_g = (
             config.tau_g if config.tau_g is not None else (cal.tau if cal is not None else 0.5)
         )
+        if model is not None and config.direction not in model.directions:
+            raise ConfigError(
+                f"guidance direction {config.direction!r}: the model has "
+                f"{', '.join(model.directions)} (the chunk direction needs a model trained "
+                "with --chunk-frames)"
+            )
         self.warning = None if model is None or config.risk == "q" else model.warning
         if model is not None and config.risk != "q":
             if self.warning is None:
@@ -217,7 +231,9 @@ class Guidance:
             self.output = out  # g = 0, dq_des = 0
             return out
         # The model clips its inputs to the training range; one fused pass.
-        q, p, a_assist = self.model.evaluate(s[None], a[None], failure=self.warning is not None)
+        q, p, a_assist = self.model.evaluate(
+            s[None], a[None], failure=self.warning is not None, direction=c.direction
+        )
         a_assist = np.asarray(a_assist, dtype=float)[0]
         calibration = self.model.calibration
         q_raw = float(q[0])  # checked raw: normalising would clip an infinite score to 1

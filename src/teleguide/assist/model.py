@@ -61,9 +61,15 @@ class AssistModel(Protocol):
         """The dataset features its observation is made of, in order."""
         ...
 
+    @property
+    def directions(self) -> tuple[str, ...]:
+        """What ``evaluate``'s ``direction`` may be: "actor", and "chunk" for a model
+        with the chunk direction."""
+        ...
+
     def evaluate(
-        self, s: np.ndarray, a: np.ndarray, failure: bool = True
+        self, s: np.ndarray, a: np.ndarray, failure: bool = True, direction: str = "actor"
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         """``min(Q1, Q2)`` (B,), the failure probability (B,) or None unless ``failure``,
-        and the actor's action (B, act_dim)."""
+        and the direction's action (B, act_dim)."""
         ...

@@ -109,6 +109,8 @@ class EvalConfig:
         # whatever the config says (rollout sets them).
         effective = asdict(spec.guidance_for(self.guidance))
         setting = {k: v for k, v in effective.items() if k not in ("dt_pi", "dt_s")}
+        if setting["direction"] == "actor":  # as before the choice existed: those resume
+            del setting["direction"]
         text = json.dumps(setting, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:12]
 

@@ -1,6 +1,7 @@
 """A grid of assistance settings, each paired against one ``factr`` run, on validation seeds.
 
-Every point of the grid (a guidance law, a risk that sets the intensity, a ``K_max``) runs
+Every point of the grid (a guidance law, a risk that sets the intensity, a ``K_max``, a
+direction) runs
 the assisted method ``ours`` with that setting through :func:`teleguide.eval.protocol.evaluate`
 into a folder of its own, ``OUT/points/<point>/``; the reference method runs once into
 ``OUT/reference/`` (its trials do not depend on the guidance). Trial ``i`` has the same
@@ -22,7 +23,7 @@ import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from teleguide.assist.guidance import LAWS, RISK_SOURCES, Law, RiskSource
+from teleguide.assist.guidance import DIRECTIONS, LAWS, RISK_SOURCES, Direction, Law, RiskSource
 from teleguide.errors import ConfigError, check_name
 from teleguide.eval.paired import REFERENCE, paired_rows, pooled_rows, statistics_table
 from teleguide.eval.protocol import EvalConfig, evaluate
@@ -50,25 +51,33 @@ class SweepConfig:
     laws: tuple[Law, ...] = LAWS  # GuidanceConfig.law of each point
     risks: tuple[RiskSource, ...] = ("q",)  # GuidanceConfig.risk of each point
     K_max: tuple[float, ...] = (1.0,)  # Nm s/rad, GuidanceConfig.K_max of each point
+    directions: tuple[Direction, ...] = ("actor",)  # GuidanceConfig.direction of each point
     out: Path = Path("runs/sweep")
 
     def __post_init__(self) -> None:
-        if not (self.laws and self.risks and self.K_max):
-            raise ConfigError("a sweep needs at least one law, one risk and one K_max")
+        if not (self.laws and self.risks and self.K_max and self.directions):
+            raise ConfigError(
+                "a sweep needs at least one law, one risk, one K_max and one direction"
+            )
         for law in self.laws:
             check_name("guidance law", law, LAWS)
         for risk in self.risks:
             check_name("guidance risk", risk, RISK_SOURCES)
+        for direction in self.directions:
+            check_name("guidance direction", direction, DIRECTIONS)
         if not all(math.isfinite(k) and k >= self.eval.guidance.K_min for k in self.K_max):
             raise ConfigError(f"every K_max must be finite and >= K_min; got {self.K_max}")
 
     def points(self) -> dict[str, EvalConfig]:
         """Each point's name and its evaluation, in grid order."""
-        grid = itertools.product(self.laws, self.risks, self.K_max)
+        grid = itertools.product(self.laws, self.risks, self.K_max, self.directions)
         out = {}
-        for law, risk, k_max in grid:
-            name = f"{law}_{risk}_K{k_max:g}"
-            guidance = replace(self.eval.guidance, law=law, risk=risk, K_max=k_max)
+        for law, risk, k_max, direction in grid:
+            # The actor's points keep the names they had before directions were swept.
+            name = f"{law}_{risk}_K{k_max:g}" + ("" if direction == "actor" else f"_{direction}")
+            guidance = replace(
+                self.eval.guidance, law=law, risk=risk, K_max=k_max, direction=direction
+            )
             out[name] = replace(
                 self.eval,
                 methods=(ASSISTED,),
@@ -114,7 +123,7 @@ def sweep(config: SweepConfig, progress: bool = True) -> str:
 def _changed(config: SweepConfig) -> str:
     """The guidance fields that differ from the defaults, other than the swept ones."""
     default = type(config.eval.guidance)()
-    swept = {"law", "risk", "K_max"}
+    swept = {"law", "risk", "K_max", "direction"}
     changed = [
         f"{k} {v}"
         for k, v in asdict(config.eval.guidance).items()

@@ -48,7 +48,14 @@ def build_model(info: dict) -> Model:
         q_bound=info["q_bound"],
         ensemble=int(learn.get("ensemble", 0)),  # checkpoints before the ensemble: none
         value=learn.get("actor_objective", "q") == "awr",  # older checkpoints: the q actor
+        chunk_candidates=int(learn["chunk_candidates"]) if learn.get("chunk_frames") else 0,
     )
+
+
+def _trained_state(module: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """What the resumable critic-and-actor loop trains: all but the chunk direction,
+    which trains after it, from its start (so a finished state resumes with or without it)."""
+    return {k: v for k, v in module.state_dict().items() if not k.startswith("chunk.")}
 
 
 def _save_tensors(path: Path, tensors: dict[str, torch.Tensor]) -> None:
@@ -121,7 +128,8 @@ def resume_settings(config: LearnConfig) -> dict:
     settings = json.loads(json.dumps(asdict(config)))  # as state.json gives them back
     # How long, how often, where, and how the held-out episodes are scored after training.
     metrics_only = ("risk", "risk_uncertainty", "risk_smoothing_s", "false_alarm_target")
-    for name in ("steps", "log_every", "save_every", "device", *metrics_only):
+    after_loop = ("chunk_frames", "chunk_candidates", "chunk_steps", "chunk_lr")
+    for name in ("steps", "log_every", "save_every", "device", *metrics_only, *after_loop):
         settings.pop(name)
     return settings
 
@@ -133,7 +141,7 @@ def save_training_state(
     :func:`resume_settings` it was trained with."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    tensors = {f"model.{k}": v for k, v in learner.model.state_dict().items()}
+    tensors = {f"model.{k}": v for k, v in _trained_state(learner.model).items()}
     tensors |= {f"target.{k}": v for k, v in learner.target.state_dict().items()}
     scalars: dict[str, dict] = {}
     for name, opt in (("critic_opt", learner.critic_opt), ("actor_opt", learner.actor_opt)):
@@ -173,9 +181,9 @@ def load_training_state(
         for prefix, _ in modules
     ]
     for (_, module), part in zip(modules, parts, strict=True):
-        _check_shapes(directory / "state.safetensors", module.state_dict(), part, hint)
+        _check_shapes(directory / "state.safetensors", _trained_state(module), part, hint)
     for (_, module), part in zip(modules, parts, strict=True):
-        module.load_state_dict(part)
+        module.load_state_dict(part, strict=module is not learner.model or module.chunk is None)
     for name, opt in (("critic_opt", learner.critic_opt), ("actor_opt", learner.actor_opt)):
         state: dict[int, dict] = {}
         for key, value in tensors.items():

@@ -7,6 +7,11 @@ from typing import Literal
 
 from teleguide.errors import ConfigError
 
+# The chunk direction's behaviour prior keeps sigma(s) in this range, box units (the box's
+# half-width is 1): a prior that collapses onto its mean proposes nothing to rank, and one
+# wider than the box proposes only its edges.
+PRIOR_STD_RANGE = (0.01, 1.0)
+
 
 @dataclass(frozen=True)
 class LearnConfig:
@@ -56,6 +61,17 @@ class LearnConfig:
     awr_temperature: float = 1.0  # Q units (rewards +-1 per frame): A of +1 weighs e times more
     awr_max_weight: float = 20.0  # caps exp(A / T), so that a few frames cannot take the batch
     awr_expectile: float = 0.7  # V's expectile of Q(s, u) over the data's actions (0.5: mean)
+    # The chunk direction (learn/chunk.py), trained after the critic and actor and beside
+    # them, so that one checkpoint holds the paper's actor and this: a success critic over
+    # the mean command of the next chunk_frames frames (10: 0.4 s at 25 fps, the middle of
+    # the 0.2-0.6 s a corrective manoeuvre takes), fitted to the episodes' outcomes, and a
+    # Gaussian behaviour prior of those chunk actions fitted to all the training data; at
+    # run time the critic picks the best of the operator's command, the prior's mean and
+    # chunk_candidates draws from it (GuidanceConfig.direction "chunk"). 0: none.
+    chunk_frames: int = 0
+    chunk_candidates: int = 16
+    chunk_steps: int = 4000  # updates of the chunk critic and prior, batch_size each
+    chunk_lr: float = 3e-4
     # Calibration: Q_min, Q_max at robust quantiles of Q(s, a_data) over the training
     # set; tau at a low quantile of the normalised score over successful trajectories.
     q_low_quantile: float = 0.02
@@ -141,6 +157,10 @@ class LearnConfig:
         need(self.awr_temperature > 0, "awr_temperature", "> 0")
         need(self.awr_max_weight >= 1, "awr_max_weight", ">= 1")
         need(0.0 < self.awr_expectile < 1.0, "awr_expectile", "in (0, 1)")
+        need(self.chunk_frames >= 0, "chunk_frames", ">= 0 (0: no chunk direction)")
+        for name in ("chunk_candidates", "chunk_steps"):
+            need(getattr(self, name) >= 1, name, ">= 1")
+        need(self.chunk_lr > 0, "chunk_lr", "> 0")
 
     @property
     def q_bound(self) -> float:

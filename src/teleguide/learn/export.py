@@ -7,14 +7,16 @@ NumPy reader and evaluates the same layers as :mod:`teleguide.learn.networks`.
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from safetensors import SafetensorError
 from safetensors.numpy import load_file
 
-from teleguide.errors import CheckpointError
+from teleguide.errors import CheckpointError, ConfigError
 from teleguide.learn.calibration import Calibration
+from teleguide.learn.config import PRIOR_STD_RANGE
 from teleguide.learn.risk import RISK_FILE, Risk
 
 # What a checkpoint that does not record its observation read (before it was recorded).
@@ -46,6 +48,91 @@ def _layers(weights: dict[str, np.ndarray], prefix: str) -> list[tuple[np.ndarra
     return [(weights[f"{prefix}{i}.weight"], weights[f"{prefix}{i}.bias"]) for i in indices]
 
 
+@dataclass(frozen=True)
+class _Stack:
+    """A policy network and both critic trunks as one forward pass: the three first
+    layers as one matmul on ``[s, a]`` (the policy's rows for ``a`` are zero), then the
+    hidden layers stacked ``(3, n, n)``, then the policy's output layer."""
+
+    first: np.ndarray
+    first_b: np.ndarray
+    width: int
+    hidden: list[tuple[np.ndarray, np.ndarray]]
+    out: tuple[np.ndarray, np.ndarray]
+
+
+def _stack(policy: list, t1: list, t2: list, act_dim: int) -> _Stack:
+    policy_first = np.concatenate(
+        [policy[0][0], np.zeros((len(policy[0][0]), act_dim), np.float32)], axis=1
+    )
+    return _Stack(
+        first=np.ascontiguousarray(np.concatenate([policy_first, t1[0][0], t2[0][0]]).T),
+        first_b=np.concatenate([policy[0][1], t1[0][1], t2[0][1]]),
+        width=len(policy[0][1]),
+        hidden=[
+            (
+                np.ascontiguousarray(np.stack([a[0].T, b[0].T, c[0].T])),
+                np.stack([a[1], b[1], c[1]])[:, None, :],
+            )
+            for a, b, c in zip(policy[1:-1], t1[1:], t2[1:], strict=True)
+        ],
+        out=(np.ascontiguousarray(policy[-1][0].T), policy[-1][1]),
+    )
+
+
+class _ChunkCritic:
+    """The chunk direction at run time (:class:`teleguide.learn.networks.ChunkDirection`):
+    candidates from the prior's output, ranked by both success logits. The first layer's
+    observation part is computed once per state, not once per candidate."""
+
+    def __init__(self, w: dict[str, np.ndarray], obs_dim: int) -> None:
+        self.noise = w["chunk.prior.noise"]  # (N, A)
+        t1, t2 = _layers(w, "chunk.critic.trunk1."), _layers(w, "chunk.critic.trunk2.")
+        first = np.concatenate([t1[0][0], t2[0][0]])  # (2 hidden, obs + act)
+        self.first_s = np.ascontiguousarray(first[:, :obs_dim].T)
+        self.first_u = np.ascontiguousarray(first[:, obs_dim:].T)
+        self.first_b = np.concatenate([t1[0][1], t2[0][1]])
+        self.width = len(t1[0][1])
+        self.hidden = [
+            (np.ascontiguousarray(np.stack([a[0].T, b[0].T])), np.stack([a[1], b[1]])[:, None])
+            for a, b in zip(t1[1:], t2[1:], strict=True)
+        ]
+        heads = [w[f"chunk.critic.{h}.weight"][0] for h in ("head1", "head2")]
+        self.heads = np.ascontiguousarray(np.stack(heads)[:, :, None])  # (2, hidden, 1)
+        self.head_b = np.array([[w[f"chunk.critic.{h}.bias"][0]] for h in ("head1", "head2")])
+        self.act_dim = self.noise.shape[1]
+        low, high = np.log(PRIOR_STD_RANGE[0]), np.log(PRIOR_STD_RANGE[1])
+        self.log_std_low, self.log_std_span = np.float32(low), np.float32(high - low)
+
+    def logits(self, x_s: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``min_j l_j`` ``(B, C)`` for standardised ``x_s`` ``(B, obs)`` and box-unit
+        candidates ``u`` ``(B, C, A)``."""
+        batch, count = u.shape[:2]
+        h = (x_s @ self.first_s)[:, None, :] + u @ self.first_u  # (B, C, 2 hidden)
+        h += self.first_b
+        np.maximum(h, 0.0, out=h)
+        h = h.reshape(batch * count, 2, self.width).transpose(1, 0, 2)  # (2, B C, hidden)
+        for w, b in self.hidden:
+            h = np.matmul(h, w)
+            h += b
+            np.maximum(h, 0.0, out=h)
+        logit = np.matmul(h, self.heads)[..., 0]  # (2, B C)
+        logit += self.head_b
+        return logit.min(0).reshape(batch, count)
+
+    def choose(self, x: np.ndarray, prior_out: np.ndarray) -> np.ndarray:
+        """The best candidate in box units ``(B, A)``: the operator's command (the box-unit
+        tail of ``x``), the prior's mean, then its draws."""
+        a = self.act_dim
+        x_s, u_tele = x[:, :-a], x[:, -a:]
+        mean = np.tanh(prior_out[:, :a])
+        std = np.exp(self.log_std_low + self.log_std_span / (1.0 + np.exp(-prior_out[:, a:])))
+        draws = np.clip(mean[:, None, :] + std[:, None, :] * self.noise, -1.0, 1.0)
+        candidates = np.concatenate([u_tele[:, None, :], mean[:, None, :], draws], 1)
+        best = self.logits(x_s, candidates).argmax(1)
+        return candidates[np.arange(len(candidates)), best]
+
+
 class NumpyModel:
     """Actor and critic of a checkpoint, batch-first NumPy (float32 weights)."""
 
@@ -66,26 +153,15 @@ class NumpyModel:
         obs_low, obs_high = w["norm.obs_low"], w["norm.obs_high"]
         act_low, act_high = w["norm.act_low"], w["norm.act_high"]
         self.obs_dim, self.act_dim = len(obs_mean), len(act_low)
-        # Actor and both critic trunks run side by side, so that a batch-1 call is a few
-        # NumPy calls deep: the three first layers as one matmul on [s, a], then the
-        # hidden layers stacked (3, n, n), then the outputs.
-        actor = _layers(w, "actor.net.")
+        # The policy (the actor, or the chunk direction's prior) and both critic trunks run
+        # side by side (_stack), so that a batch-1 call is a few NumPy calls deep.
         t1, t2 = _layers(w, "critic.trunk1."), _layers(w, "critic.trunk2.")
-        # First layer on the joined input [s, a]: the actor's rows for a are zero.
-        actor_first = np.concatenate(
-            [actor[0][0], np.zeros((len(actor[0][0]), self.act_dim), np.float32)], axis=1
-        )
-        self._first = np.ascontiguousarray(np.concatenate([actor_first, t1[0][0], t2[0][0]]).T)
-        self._first_b = np.concatenate([actor[0][1], t1[0][1], t2[0][1]])
-        self._width = len(actor[0][1])
-        self._hidden = [
-            (
-                np.ascontiguousarray(np.stack([a[0].T, b[0].T, c[0].T])),
-                np.stack([a[1], b[1], c[1]])[:, None, :],
-            )
-            for a, b, c in zip(actor[1:-1], t1[1:], t2[1:], strict=True)
-        ]
-        self._actor_out = (np.ascontiguousarray(actor[-1][0].T), actor[-1][1])
+        self._stacks = {"actor": _stack(_layers(w, "actor.net."), t1, t2, self.act_dim)}
+        self._chunk: _ChunkCritic | None = None
+        if "chunk.prior.noise" in w:  # trained with LearnConfig.chunk_frames > 0
+            self._stacks["chunk"] = _stack(_layers(w, "chunk.prior.net."), t1, t2, self.act_dim)
+            self._chunk = _ChunkCritic(w, self.obs_dim)
+        self.directions = tuple(self._stacks)  # what evaluate's direction may be
         # Q1 on trunk 1, Q2 on trunk 2, the failure logit on trunk 1.
         q_heads = [w[f"critic.{h}.weight"][0] for h in ("head1", "head2")]
         self._q_heads = np.ascontiguousarray(np.stack(q_heads)[:, :, None])  # (2, hidden, 1)
@@ -143,22 +219,32 @@ class NumpyModel:
         return x
 
     def evaluate(
-        self, s: np.ndarray, a: np.ndarray, failure: bool = True
+        self, s: np.ndarray, a: np.ndarray, failure: bool = True, direction: str = "actor"
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         """``min(Q1, Q2)``, the failure probability (None unless ``failure``) and the
-        actor's action, for raw observations ``s`` and actions ``a`` (batch first)."""
-        h = self._inputs(s, a) @ self._first  # (B, 3 hidden): actor, trunk 1, trunk 2
-        h += self._first_b
+        direction's action (the actor's, or the chunk critic's choice), for raw
+        observations ``s`` and actions ``a`` (batch first)."""
+        if direction not in self._stacks:
+            raise ConfigError(
+                f"direction {direction!r}: this model has {', '.join(self.directions)} "
+                "(the chunk direction needs a model trained with --chunk-frames)"
+            )
+        stack = self._stacks[direction]
+        x = self._inputs(s, a)
+        h = x @ stack.first  # (B, 3 hidden): policy, trunk 1, trunk 2
+        h += stack.first_b
         np.maximum(h, 0.0, out=h)
-        width = self._width
-        h = h.reshape(len(h), 3, width).transpose(1, 0, 2)  # (3, B, hidden)
-        for w, b in self._hidden:
+        h = h.reshape(len(h), 3, stack.width).transpose(1, 0, 2)  # (3, B, hidden)
+        for w, b in stack.hidden:
             h = np.matmul(h, w)
             h += b
             np.maximum(h, 0.0, out=h)
-        pi = h[0] @ self._actor_out[0]
-        pi += self._actor_out[1]
-        np.tanh(pi, out=pi)
+        out = h[0] @ stack.out[0]
+        out += stack.out[1]
+        if self._chunk is not None and direction == "chunk":
+            pi = self._chunk.choose(x, out)  # box units
+        else:
+            pi = np.tanh(out, out=out)
         pi *= self._act_half
         pi += self._act_mid
         q = np.matmul(h[1:], self._q_heads)[..., 0]  # (2, B): Q1 on trunk 1, Q2 on trunk 2
@@ -178,6 +264,14 @@ class NumpyModel:
         if p is None:  # evaluate computes it whenever failure=True, as here
             raise RuntimeError("evaluate(failure=True) returned no failure probability")
         return q, p
+
+    def chunk_success(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The chunk critic's success logit ``min_j l_j(s, a)`` for raw ``s`` and chunk
+        actions ``a`` (batch first): what the chunk direction ranks by."""
+        if self._chunk is None:
+            raise ConfigError("this model has no chunk critic (trained without --chunk-frames)")
+        x = self._inputs(s, a)
+        return self._chunk.logits(x[:, : self.obs_dim], x[:, None, self.obs_dim :])[:, 0]
 
     def act(self, s: np.ndarray) -> np.ndarray:
         """The actor's action for raw ``s``, inside the action box."""

@@ -4,9 +4,12 @@ normalisation stored inside them."""
 from __future__ import annotations
 
 import itertools
+import math
 
 import torch
 from torch import nn
+
+from teleguide.learn.config import PRIOR_STD_RANGE
 
 
 def mlp(inputs: int, hidden: int, depth: int, outputs: int) -> nn.Sequential:
@@ -162,8 +165,75 @@ class Actor(nn.Module):
         return torch.tanh(self.net(s))
 
 
+class BehaviourPrior(nn.Module):
+    """A diagonal Gaussian over the data's chunk actions, ``N(mu(s), sigma(s)^2)`` in box
+    units, and ``candidates`` fixed standard-normal draws: what the chunk direction
+    re-ranks is ``clip(mu + sigma eps_n, -1, 1)``, the same draws every tick (the
+    real-time path needs no random numbers, and a test can replay it)."""
+
+    noise: torch.Tensor  # (candidates, act_dim), a buffer saved with the weights
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: int, depth: int, candidates: int):
+        super().__init__()
+        self.act_dim = act_dim
+        self.net = mlp(obs_dim, hidden, depth, 2 * act_dim)
+        generator = torch.Generator().manual_seed(candidates)
+        self.register_buffer("noise", torch.randn(candidates, act_dim, generator=generator))
+
+    def forward(self, s: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``mu(s)`` (inside the box) and ``log sigma(s)`` for normalised ``s``."""
+        out = self.net(s)
+        mean, raw = out[..., : self.act_dim], out[..., self.act_dim :]
+        low, high = math.log(PRIOR_STD_RANGE[0]), math.log(PRIOR_STD_RANGE[1])
+        return torch.tanh(mean), low + (high - low) * torch.sigmoid(raw)
+
+
+class ChunkCritic(nn.Module):
+    """Two success classifiers over ``(s, u_bar)`` on trunks of their own: logits of the
+    probability that the episode succeeds when its next chunk is ``u_bar``. Logits, not
+    bounded values: a score near certainty still ranks two manoeuvres apart."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: int, depth: int) -> None:
+        super().__init__()
+        self.trunk1 = mlp(obs_dim + act_dim, hidden, depth - 1, hidden)
+        self.trunk2 = mlp(obs_dim + act_dim, hidden, depth - 1, hidden)
+        self.head1, self.head2 = nn.Linear(hidden, 1), nn.Linear(hidden, 1)
+
+    def forward(self, s: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Both heads' success logits for normalised ``s`` and box-unit ``u``."""
+        x = torch.cat([s, u], dim=-1)
+        h1, h2 = torch.relu(self.trunk1(x)), torch.relu(self.trunk2(x))
+        return self.head1(h1).squeeze(-1), self.head2(h2).squeeze(-1)
+
+
+class ChunkDirection(nn.Module):
+    """The chunk direction's networks (:mod:`teleguide.learn.chunk`): a success critic
+    over chunk actions (the mean command over the next K frames) and the behaviour prior
+    whose draws it ranks."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: int, depth: int, candidates: int):
+        super().__init__()
+        self.critic = ChunkCritic(obs_dim, act_dim, hidden, depth)
+        self.prior = BehaviourPrior(obs_dim, act_dim, hidden, depth, candidates)
+
+    def candidates(self, s: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """``(B, 2 + candidates, A)``: the operator's command ``u``, the prior's mean, then
+        its draws, in box units, for normalised ``s``."""
+        mean, log_std = self.prior(s)
+        draws = mean[:, None, :] + log_std.exp()[:, None, :] * self.prior.noise
+        return torch.cat([u[:, None, :], mean[:, None, :], draws.clamp(-1.0, 1.0)], 1)
+
+    def choose(self, s: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """The candidate the critic scores highest, ``(B, A)`` in box units."""
+        c = self.candidates(s, u)
+        s_rep = s[:, None, :].expand(-1, c.shape[1], -1)
+        best = torch.minimum(*self.critic(s_rep, c)).argmax(1)
+        return c[torch.arange(len(c)), best]
+
+
 class Model(nn.Module):
-    """Everything a checkpoint holds: normaliser, critic, actor."""
+    """Everything a checkpoint holds: normaliser, critic, actor, and (with
+    ``chunk_candidates``) the chunk direction."""
 
     def __init__(
         self,
@@ -174,12 +244,20 @@ class Model(nn.Module):
         q_bound: float,
         ensemble: int = 0,
         value: bool = False,
+        chunk_candidates: int = 0,
     ):
         super().__init__()
         self.obs_dim, self.act_dim = obs_dim, act_dim
         self.norm = Normalizer(obs_dim, act_dim)
         self.critic = Critic(obs_dim, act_dim, hidden, depth, q_bound, ensemble, value)
         self.actor = Actor(obs_dim, act_dim, hidden, depth)
+        # Built last, so that the critic and actor start from the same weights with it
+        # or without it.
+        self.chunk = (
+            ChunkDirection(obs_dim, act_dim, hidden, depth, chunk_candidates)
+            if chunk_candidates
+            else None
+        )
 
     @torch.no_grad()
     def score(self, s: torch.Tensor, a: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -205,3 +283,10 @@ class Model(nn.Module):
     def act(self, s: torch.Tensor) -> torch.Tensor:
         """Raw observation -> the actor's action."""
         return self.norm.unact(self.actor(self.norm.obs(s)))
+
+    @torch.no_grad()
+    def choose(self, s: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        """Raw observation and operator command -> the chunk direction's action."""
+        if self.chunk is None:
+            raise ValueError("this model has no chunk direction (LearnConfig.chunk_frames is 0)")
+        return self.norm.unact(self.chunk.choose(self.norm.obs(s), self.norm.act(a)))

@@ -24,6 +24,7 @@ from teleguide.data.transitions import Transitions, build_transitions
 from teleguide.errors import ConfigError
 from teleguide.learn import checkpoint, heldout
 from teleguide.learn.calibration import calibrate
+from teleguide.learn.chunk import train_chunk
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.cql import CQL
 from teleguide.learn.networks import Model
@@ -195,6 +196,7 @@ def _setup(
         q_bound=config.q_bound,
         ensemble=config.ensemble,
         value=config.actor_objective == "awr",
+        chunk_candidates=config.chunk_candidates if config.chunk_frames else 0,
     ).to(device)
     model.norm.fit(
         torch.as_tensor(train_t.observations, device=device),
@@ -317,6 +319,8 @@ def _train(
 ) -> dict:
     run = _setup(dataset_dir, out_dir, config, labels)
     _loop(run, config, progress)
+    if run.model.chunk is not None:  # from its start on every run: it takes minutes
+        train_chunk(run.model.chunk, run.model.norm, run.train_t, config, run.out)
     return _finish(run, dataset_dir, config)
 
 

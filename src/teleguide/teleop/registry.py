@@ -11,7 +11,15 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Literal, get_args
 
-from teleguide.assist.guidance import LAWS, RISK_SOURCES, GuidanceConfig, Law, RiskSource
+from teleguide.assist.guidance import (
+    DIRECTIONS,
+    LAWS,
+    RISK_SOURCES,
+    Direction,
+    GuidanceConfig,
+    Law,
+    RiskSource,
+)
 from teleguide.errors import ConfigError, check_name
 
 # Torque laws on a leader arm (built by :func:`teleguide.teleop.methods.make_leader_law`).
@@ -32,11 +40,12 @@ class MethodSpec:
     vr: bool = False  # without a leader: tracked hand pose with VR's jitter and latency
     assist: Assist | None = None  # value-guided assistance on top of the leader law
     fixed_g: float | None = None  # constant intensity instead of the critic's (an ablation)
-    # The guidance law this method always renders and the risk that always sets its
-    # intensity (the paper's row keeps the paper's); None: what the evaluation configures
-    # (GuidanceConfig.law, GuidanceConfig.risk).
+    # The guidance law this method always renders, the risk that always sets its
+    # intensity and the direction it always takes (the paper's row keeps the paper's);
+    # None: what the evaluation configures (GuidanceConfig.law, .risk, .direction).
     law: Law | None = None
     risk: RiskSource | None = None
+    direction: Direction | None = None
     # The checkpoint an assisted method reads is MODELS/<task><model_variant>.
     model_variant: str = ""
 
@@ -51,12 +60,17 @@ class MethodSpec:
             raise ConfigError(f"method {self.name}: assistance needs a leader arm")
         if self.fixed_g is not None and (self.assist is None or not 0 <= self.fixed_g <= 1):
             raise ConfigError(f"method {self.name}: fixed_g needs assistance and 0 <= g <= 1")
-        if (self.law is not None or self.risk is not None) and self.assist is None:
-            raise ConfigError(f"method {self.name}: a guidance law or risk needs assistance")
+        pinned = (self.law, self.risk, self.direction)
+        if any(x is not None for x in pinned) and self.assist is None:
+            raise ConfigError(
+                f"method {self.name}: a guidance law, risk or direction needs assistance"
+            )
         if self.law is not None:
             check_name("guidance law", self.law, LAWS)
         if self.risk is not None:
             check_name("guidance risk", self.risk, RISK_SOURCES)
+        if self.direction is not None:
+            check_name("guidance direction", self.direction, DIRECTIONS)
 
     @property
     def has_leader(self) -> bool:
@@ -70,13 +84,14 @@ class MethodSpec:
 
     def guidance_for(self, configured: GuidanceConfig) -> GuidanceConfig:
         """The guidance this method runs when the evaluation configures ``configured``:
-        what the method pins (its intensity, its law, its risk) replaces what was
+        what the method pins (its intensity, law, risk, direction) replaces what was
         configured."""
         return replace(
             configured,
             fixed_g=self.fixed_g if self.fixed_g is not None else configured.fixed_g,
             law=self.law if self.law is not None else configured.law,
             risk=self.risk if self.risk is not None else configured.risk,
+            direction=self.direction if self.direction is not None else configured.direction,
         )
 
 
@@ -117,6 +132,7 @@ METHODS = {  # name -> MethodSpec
             assist="guided",
             law="attractor",
             risk="q",
+            direction="actor",
         ),
         MethodSpec(
             name="ours_no_cql",
