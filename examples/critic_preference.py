@@ -1,14 +1,18 @@
 """Does the critic score a motion toward the goal above one away from it? (peg, cup)
 
 The actor follows the critic's action gradient, so it can only learn a correction the
-critic ranks. Over the final approach in the checkpoint's own held-out episodes, this adds
-a lateral tool velocity of ``speed`` toward the goal to the operator's recorded command,
-and as much away from it, and reports the critic's score difference (toward - away), in
-units of Q and as a fraction of the spread of Q over those frames. The actor's suggestion
-and the operator's command are projected on the same direction, as in actor_direction.py,
+critic ranks; the chunk direction (``--critic chunk``) takes whichever candidate its chunk
+critic ranks first, so the same question decides whether its direction can be trusted.
+Over the final approach in the checkpoint's own held-out episodes, this adds a lateral
+tool velocity of ``speed`` toward the goal to the operator's recorded command, and as
+much away from it, and reports the critic's score difference (toward - away), in units
+of Q and as a fraction of the spread of Q over those frames. The actor's suggestion and
+the operator's command are projected on the same direction, as in actor_direction.py,
 and a linear fit says how much of the commands the state alone predicts.
 
     python examples/critic_preference.py --task peg_insert --model runs/models/peg_insert
+    python examples/critic_preference.py --task peg_insert --model runs/chunk/models/peg_insert \
+        --critic chunk
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import tyro
@@ -43,6 +48,9 @@ class Args:
     task: str  # peg_insert or cup_handover
     model: Path  # checkpoint directory; its config names its dataset and held-out split
     speed: float = 0.01  # m/s of lateral tool velocity added toward and away from the goal
+    # "step": the critic Q(s, a) of one command, and the actor; "chunk": the chunk critic's
+    # success logit of a chunk action (the command held), and the chunk direction's choice.
+    critic: Literal["step", "chunk"] = "step"
 
 
 def split(args: Args) -> tuple[Dataset, list[int], list[int]]:
@@ -71,7 +79,12 @@ def preference(args: Args, dataset: Dataset, heldout: list[int]) -> np.ndarray:
             for side, step in joints_for(moving, unit * args.speed).items():
                 push[action_slices()[side]] = step
             s = np.repeat(obs[None], 3, axis=0)
-            q, _, pi = model.evaluate(s, np.stack([a, a + push, a - push]), failure=False)
+            actions = np.stack([a, a + push, a - push])
+            if args.critic == "chunk":
+                q = model.chunk_success(s, actions)
+                _, _, pi = model.evaluate(s[:1], a[None], failure=False, direction="chunk")
+            else:
+                q, _, pi = model.evaluate(s, actions, failure=False)
 
             def toward(action: np.ndarray, moving=moving, unit=unit) -> float:
                 per_arm = {side: action[joints] for side, joints in action_slices().items()}
@@ -114,10 +127,12 @@ def main(args: Args) -> None:
         return
     gap, q = rows[:, 0], rows[:, 1]
     print(f"{args.task}: {len(rows)} held-out frames in the final approach")
-    print(f"Q(toward) - Q(away), {1000 * args.speed:g} mm/s each way: {gap.mean():+.3f}")
-    print(f"  as a fraction of the spread (std) of Q there: {gap.mean() / q.std():+.4f}")
+    name = "Q" if args.critic == "step" else "chunk success logit"
+    print(f"{name}(toward) - {name}(away), {1000 * args.speed:g} mm/s each way: {gap.mean():+.3f}")
+    print(f"  as a fraction of the spread (std) of {name} there: {gap.mean() / q.std():+.4f}")
     print(f"  frames where toward scores higher: {np.mean(gap > 0):.2f}")
-    print(f"toward the goal, actor:    {rows[:, 2].mean():+.1f} mm/s")
+    direction = "actor" if args.critic == "step" else "chunk direction"
+    print(f"toward the goal, {direction}: {rows[:, 2].mean():+.1f} mm/s")
     print(f"toward the goal, operator: {rows[:, 3].mean():+.1f} mm/s")
     explained = explained_by_state(dataset, train, heldout)
     print(f"variance of a joint command explained by the state (mean): {explained:.2f}")
