@@ -5,7 +5,8 @@ features, the actor and both critics from the NumPy export (the default network 
 :class:`LearnConfig`), the score's normalisation, the intensity and the leader reference
 mapping. The servo tick is the impedance law with its filter and limits. 10k calls each;
 goals p99 <= 150 us (policy) and <= 15 us (servo). The policy tick is also timed with
-3x256 networks, side by side, for reference. The last two lines read ``policy tick p99 us:
+3x256 networks, and with the chunk direction (the chunk critic ranking the operator's
+command, the prior's mean and 16 draws), side by side. The last two lines read ``policy tick p99 us:
 <n>`` and ``servo tick p99 us: <n>``, for the default networks.
 """
 
@@ -38,7 +39,8 @@ from teleguide.learn.networks import Model
 
 
 def _guidance(config: LearnConfig, env_dim: int) -> tuple[Guidance, int]:
-    """Guidance on an exported model of ``config``'s size, and its weight bytes."""
+    """Guidance on an exported model of ``config``'s size (with its chunk direction when
+    ``config.chunk_frames``, and then guided by it), and its weight bytes."""
     obs_dim, act_dim = observation_size(config.observation_keys, env_dim), 16
     torch.manual_seed(0)
     model = Model(
@@ -47,6 +49,7 @@ def _guidance(config: LearnConfig, env_dim: int) -> tuple[Guidance, int]:
         hidden=config.hidden,
         depth=config.depth,
         q_bound=config.q_bound,
+        chunk_candidates=config.chunk_candidates if config.chunk_frames else 0,
     )
     model.norm.fit(torch.randn(1000, obs_dim), torch.randn(1000, act_dim))
     with tempfile.TemporaryDirectory() as tmp:
@@ -62,8 +65,12 @@ def _guidance(config: LearnConfig, env_dim: int) -> tuple[Guidance, int]:
             Calibration(-10.0, 10.0, 0.5),
         )
         bundle = NumpyModel.load(tmp)
+    direction = "chunk" if config.chunk_frames else "actor"
     guidance = Guidance(
-        bundle, GuidanceConfig(), action_slices(), {s: np.ones(N_JOINTS) for s in SIDES}
+        bundle,
+        GuidanceConfig(direction=direction),
+        action_slices(),
+        {s: np.ones(N_JOINTS) for s in SIDES},
     )
     return guidance, 4 * sum(p.numel() for p in model.parameters())
 
@@ -105,7 +112,11 @@ def main(calls: int = 10_000) -> None:
     environment = rng.normal(size=env_dim)
     dq = {s: rng.normal(size=7) * 0.1 for s in SIDES}
     ticks = {}
-    sizes = {"default": default, "3x256": LearnConfig(hidden=256, depth=3)}
+    sizes = {
+        "default": default,
+        "chunk": LearnConfig(chunk_frames=10),
+        "3x256": LearnConfig(hidden=256, depth=3),
+    }
     for name, config in sizes.items():
         guidance, weight_bytes = _guidance(config, env_dim)
 
@@ -132,7 +143,12 @@ def main(calls: int = 10_000) -> None:
             pass
 
     rows = [
-        (f"policy tick, {c.depth}x{c.hidden} networks ({b / 1e6:.2f} MB)", v)
+        (
+            f"policy tick, {c.depth}x{c.hidden} networks"
+            + (f", chunk direction ({c.chunk_candidates} draws)" if c.chunk_frames else "")
+            + f" ({b / 1e6:.2f} MB)",
+            v,
+        )
         for v, b, c in ticks.values()
     ]
     rows += [("servo tick", servo), (f"spin reference ({spin_us:.0f} us)", _time(calls, spin)[0])]
@@ -141,6 +157,7 @@ def main(calls: int = 10_000) -> None:
         print(f"{name}: p50 {p50:.1f} us, p99 {p99:.1f} us over {calls} calls")
     p99 = {name: np.percentile(v * 1e6, 99) for name, (v, _, _) in ticks.items()}
     print(f"policy tick p99, 3x256 over default: {p99['3x256'] / p99['default']:.2f}x")
+    print(f"policy tick p99, chunk direction: {p99['chunk']:.1f} us")
     print("goals: policy tick p99 <= 150 us, servo tick p99 <= 15 us")
     print(f"policy tick p99 us: {p99['default']:.1f}")
     print(f"servo tick p99 us: {np.percentile(servo * 1e6, 99):.1f}")

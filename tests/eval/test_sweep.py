@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+from dataclasses import asdict
 
 import pytest
 
@@ -53,3 +55,19 @@ def test_a_sweep_refuses_an_unknown_law_with_the_choices():
         SweepConfig(laws=("spring",))  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="K_max"):
         SweepConfig(K_max=(float("nan"),))
+    with pytest.raises(ConfigError, match="chunk"):
+        SweepConfig(directions=("diffusion",))  # type: ignore[arg-type]
+
+
+def test_a_chunk_point_is_named_apart_and_the_actor_points_keep_their_names():
+    config = SweepConfig(laws=("anisotropic",), directions=("actor", "chunk"))
+    points = config.points()
+    assert list(points) == ["anisotropic_q_K1", "anisotropic_q_K1_chunk"]
+    assert [p.guidance.direction for p in points.values()] == ["actor", "chunk"]
+    # The actor's guidance is recorded as before the direction was a choice: its trials
+    # resume; the chunk direction's are its own.
+    actor, chunk = (p.guidance_id("ours") for p in points.values())
+    before = asdict(points["anisotropic_q_K1"].guidance)
+    before = {k: v for k, v in before.items() if k not in ("dt_pi", "dt_s", "direction")}
+    text = json.dumps(before, sort_keys=True)
+    assert actor == hashlib.sha256(text.encode()).hexdigest()[:12] != chunk
