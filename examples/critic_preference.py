@@ -61,7 +61,8 @@ def split(args: Args) -> tuple[Dataset, list[int], list[int]]:
 
 def preference(args: Args, dataset: Dataset, heldout: list[int]) -> np.ndarray:
     """Rows of (Q toward - Q away, Q of the command, actor and operator toward the goal
-    in mm/s), one per held-out frame in the final approach."""
+    in mm/s, 1 where the direction is the operator's command), one per held-out frame in
+    the final approach."""
     model = NumpyModel.load(args.model)
     kin = ArmKinematics(SceneConfig().follower)
     features = get_task(args.task).feature_names()
@@ -90,8 +91,11 @@ def preference(args: Args, dataset: Dataset, heldout: list[int]) -> np.ndarray:
                 per_arm = {side: action[joints] for side, joints in action_slices().items()}
                 return 1000 * float(lateral_velocity(moving, per_arm) @ unit)
 
-            rows.append((q[1] - q[2], q[0], toward(pi[0]), toward(a)))
-    return np.array(rows).reshape(-1, 4)
+            # Whether the direction is the operator's own command (the chunk direction's
+            # first candidate; the actor's output never is, exactly).
+            kept = float(np.allclose(pi[0], model.clip_action(a[None])[0], atol=1e-5))
+            rows.append((q[1] - q[2], q[0], toward(pi[0]), toward(a), kept))
+    return np.array(rows).reshape(-1, 5)
 
 
 def linear_share(x: np.ndarray, y: np.ndarray, x_held: np.ndarray, y_held: np.ndarray) -> float:
@@ -134,6 +138,11 @@ def main(args: Args) -> None:
     direction = "actor" if args.critic == "step" else "chunk direction"
     print(f"toward the goal, {direction}: {rows[:, 2].mean():+.1f} mm/s")
     print(f"toward the goal, operator: {rows[:, 3].mean():+.1f} mm/s")
+    if args.critic == "chunk":
+        print(
+            "frames where the chunk direction keeps the operator's command: "
+            f"{rows[:, 4].mean():.2f}"
+        )
     explained = explained_by_state(dataset, train, heldout)
     print(f"variance of a joint command explained by the state (mean): {explained:.2f}")
 

@@ -265,6 +265,14 @@ class NumpyModel:
             raise RuntimeError("evaluate(failure=True) returned no failure probability")
         return q, p
 
+    def clip_action(self, a: np.ndarray) -> np.ndarray:
+        """Raw actions clipped to the training box, as the model reads them."""
+        return np.clip(
+            np.asarray(a, dtype=np.float32),
+            self._low64[self.obs_dim :],
+            self._high64[self.obs_dim :],
+        )
+
     def chunk_success(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:
         """The chunk critic's success logit ``min_j l_j(s, a)`` for raw ``s`` and chunk
         actions ``a`` (batch first): what the chunk direction ranks by."""
