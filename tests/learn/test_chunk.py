@@ -85,13 +85,17 @@ def test_the_numpy_chunk_direction_is_the_torch_one(batch):
             p.add_(0.3 * torch.randn_like(p))
     weights = {k: v.numpy() for k, v in model.state_dict().items()}
     numpy_model = NumpyModel(weights, 20.0, Calibration(-20.0, 20.0, 0.5))
-    assert numpy_model.directions == ("actor", "chunk")
+    assert numpy_model.directions == ("actor", "chunk", "prior")
     rng = np.random.default_rng(batch)
     s = rng.normal(size=(batch, 10)).astype(np.float32)
     a = (0.5 * rng.normal(size=(batch, 4))).astype(np.float32)
     _, _, pi = numpy_model.evaluate(s, a, direction="chunk")
     expected = model.choose(torch.as_tensor(s), torch.as_tensor(a)).numpy()
     np.testing.assert_allclose(pi, expected, atol=1e-5)
+    _, _, prior = numpy_model.evaluate(s, a, direction="prior")
+    with torch.no_grad():
+        mean = model.norm.unact(model.chunk.prior(model.norm.obs(torch.as_tensor(s)))[0])
+    np.testing.assert_allclose(prior, mean.numpy(), atol=1e-5)
     _, _, actor = numpy_model.evaluate(s, a)
     np.testing.assert_allclose(actor, model.act(torch.as_tensor(s)).numpy(), atol=1e-5)
     without = NumpyModel(
@@ -121,7 +125,7 @@ def test_the_chunk_direction_leaves_the_critic_and_actor_bitwise_as_they_were(
     assert (tmp_path / "chunk" / "chunk_losses.csv").exists()
     model, _, _ = load(tmp_path / "chunk")
     assert model.chunk is not None
-    assert NumpyModel.load(tmp_path / "chunk").directions == ("actor", "chunk")
+    assert NumpyModel.load(tmp_path / "chunk").directions == ("actor", "chunk", "prior")
     # A finished run without it resumes with it: the chunk direction is added after.
     train(collected, tmp_path / "plain", chunked, progress=False)
     c = load_file(str(tmp_path / "plain" / "model.safetensors"))

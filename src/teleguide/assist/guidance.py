@@ -58,7 +58,7 @@ Law = Literal["attractor", "correction", "anisotropic"]
 LAWS: tuple[Law, ...] = get_args(Law)
 RiskSource = Literal["q", "warning", "max"]
 RISK_SOURCES: tuple[RiskSource, ...] = get_args(RiskSource)
-Direction = Literal["actor", "chunk"]
+Direction = Literal["actor", "chunk", "prior"]
 DIRECTIONS: tuple[Direction, ...] = get_args(Direction)
 
 
@@ -90,9 +90,10 @@ class GuidanceConfig:
     law: Law = "anisotropic"
     risk: RiskSource = "q"  # what sets the intensity g (module docstring)
     # Where a_assist comes from: "actor", the paper's (the model's actor, trained with
-    # LearnConfig.actor_objective), or "chunk", the chunk critic's choice among the
+    # LearnConfig.actor_objective), "chunk", the chunk critic's choice among the
     # behaviour prior's draws and the operator's own command (a model trained with
-    # LearnConfig.chunk_frames > 0; learn/chunk.py).
+    # LearnConfig.chunk_frames > 0; learn/chunk.py), or "prior", that prior's mean
+    # unranked (the control for what the ranking adds).
     direction: Direction = "actor"
     # Slope of g per unit of logit of the warning above its alarm: g reaches 0.46 at odds
     # e times the alarm's, 0.76 at e^2 (with "warning" or "max").

@@ -63,8 +63,8 @@ class AssistModel(Protocol):
 
     @property
     def directions(self) -> tuple[str, ...]:
-        """What ``evaluate``'s ``direction`` may be: "actor", and "chunk" for a model
-        with the chunk direction."""
+        """What ``evaluate``'s ``direction`` may be: "actor", and "chunk" and "prior" for
+        a model with the chunk direction."""
         ...
 
     def evaluate(

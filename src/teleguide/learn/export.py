@@ -159,7 +159,10 @@ class NumpyModel:
         self._stacks = {"actor": _stack(_layers(w, "actor.net."), t1, t2, self.act_dim)}
         self._chunk: _ChunkCritic | None = None
         if "chunk.prior.noise" in w:  # trained with LearnConfig.chunk_frames > 0
-            self._stacks["chunk"] = _stack(_layers(w, "chunk.prior.net."), t1, t2, self.act_dim)
+            prior = _stack(_layers(w, "chunk.prior.net."), t1, t2, self.act_dim)
+            # "chunk" ranks the prior's draws; "prior" takes its mean unranked (the
+            # control that says what the ranking adds).
+            self._stacks["chunk"] = self._stacks["prior"] = prior
             self._chunk = _ChunkCritic(w, self.obs_dim)
         self.directions = tuple(self._stacks)  # what evaluate's direction may be
         # Q1 on trunk 1, Q2 on trunk 2, the failure logit on trunk 1.
@@ -243,6 +246,8 @@ class NumpyModel:
         out += stack.out[1]
         if self._chunk is not None and direction == "chunk":
             pi = self._chunk.choose(x, out)  # box units
+        elif direction == "prior":
+            pi = np.tanh(out[:, : self.act_dim])
         else:
             pi = np.tanh(out, out=out)
         pi *= self._act_half
