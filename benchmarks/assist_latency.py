@@ -5,8 +5,9 @@ features, the actor and both critics from the NumPy export (the default network 
 :class:`LearnConfig`), the score's normalisation, the intensity and the leader reference
 mapping. The servo tick is the impedance law with its filter and limits. 10k calls each;
 goals p99 <= 150 us (policy) and <= 15 us (servo). The policy tick is also timed with
-3x256 networks, and with the chunk direction (the chunk critic ranking the operator's
-command, the prior's mean and 16 draws), side by side. The last two lines read ``policy tick p99 us:
+3x256 networks, with the actor's direction and with the chunk direction (the chunk
+critic ranking the operator's command, the prior's mean and 16 draws) beside the default
+(the prior's mean), side by side. The last two lines read ``policy tick p99 us:
 <n>`` and ``servo tick p99 us: <n>``, for the default networks.
 """
 
@@ -38,9 +39,9 @@ from teleguide.learn.export import NumpyModel
 from teleguide.learn.networks import Model
 
 
-def _guidance(config: LearnConfig, env_dim: int) -> tuple[Guidance, int]:
+def _guidance(config: LearnConfig, env_dim: int, direction: str) -> tuple[Guidance, int]:
     """Guidance on an exported model of ``config``'s size (with its chunk direction when
-    ``config.chunk_frames``, and then guided by it), and its weight bytes."""
+    ``config.chunk_frames``) toward ``direction``, and its weight bytes."""
     obs_dim, act_dim = observation_size(config.observation_keys, env_dim), 16
     torch.manual_seed(0)
     model = Model(
@@ -65,10 +66,9 @@ def _guidance(config: LearnConfig, env_dim: int) -> tuple[Guidance, int]:
             Calibration(-10.0, 10.0, 0.5),
         )
         bundle = NumpyModel.load(tmp)
-    direction = "chunk" if config.chunk_frames else "actor"
     guidance = Guidance(
         bundle,
-        GuidanceConfig(direction=direction),
+        GuidanceConfig(direction=direction),  # type: ignore[arg-type]
         action_slices(),
         {s: np.ones(N_JOINTS) for s in SIDES},
     )
@@ -112,13 +112,15 @@ def main(calls: int = 10_000) -> None:
     environment = rng.normal(size=env_dim)
     dq = {s: rng.normal(size=7) * 0.1 for s in SIDES}
     ticks = {}
+    # name -> (network size, direction); "default" is GuidanceConfig()'s direction.
     sizes = {
-        "default": default,
-        "chunk": LearnConfig(chunk_frames=10),
-        "3x256": LearnConfig(hidden=256, depth=3),
+        "default": (default, GuidanceConfig().direction),
+        "chunk": (default, "chunk"),
+        "actor": (LearnConfig(chunk_frames=0), "actor"),
+        "3x256": (LearnConfig(hidden=256, depth=3, chunk_frames=0), "actor"),
     }
-    for name, config in sizes.items():
-        guidance, weight_bytes = _guidance(config, env_dim)
+    for name, (config, direction) in sizes.items():
+        guidance, weight_bytes = _guidance(config, env_dim, direction)
 
         def policy_tick(guidance=guidance):
             keys = guidance.model.observation_keys
@@ -129,7 +131,7 @@ def main(calls: int = 10_000) -> None:
             guidance.servo_tick(0.0, dq)
 
         policy, servo_times = _time(calls, policy_tick, servo_tick)
-        ticks[name] = (policy, weight_bytes, config)
+        ticks[name] = (policy, weight_bytes, config, direction)
         if name == "default":
             servo = servo_times
         assert guidance.faults == 0
@@ -143,21 +145,17 @@ def main(calls: int = 10_000) -> None:
             pass
 
     rows = [
-        (
-            f"policy tick, {c.depth}x{c.hidden} networks"
-            + (f", chunk direction ({c.chunk_candidates} draws)" if c.chunk_frames else "")
-            + f" ({b / 1e6:.2f} MB)",
-            v,
-        )
-        for v, b, c in ticks.values()
+        (f"policy tick ({name}), {c.depth}x{c.hidden} networks, {d} ({b / 1e6:.2f} MB)", v)
+        for name, (v, b, c, d) in ticks.items()
     ]
     rows += [("servo tick", servo), (f"spin reference ({spin_us:.0f} us)", _time(calls, spin)[0])]
     for name, values in rows:
         p50, p99 = np.percentile(values * 1e6, [50, 99])
         print(f"{name}: p50 {p50:.1f} us, p99 {p99:.1f} us over {calls} calls")
-    p99 = {name: np.percentile(v * 1e6, 99) for name, (v, _, _) in ticks.items()}
-    print(f"policy tick p99, 3x256 over default: {p99['3x256'] / p99['default']:.2f}x")
-    print(f"policy tick p99, chunk direction: {p99['chunk']:.1f} us")
+    p99 = {name: np.percentile(v[0] * 1e6, 99) for name, v in ticks.items()}
+    print(f"policy tick p99, 3x256 over 3x128 (actor): {p99['3x256'] / p99['actor']:.2f}x")
+    draws = default.chunk_candidates
+    print(f"policy tick p99, chunk direction ({draws} draws): {p99['chunk']:.1f} us")
     print("goals: policy tick p99 <= 150 us, servo tick p99 <= 15 us")
     print(f"policy tick p99 us: {p99['default']:.1f}")
     print(f"servo tick p99 us: {np.percentile(servo * 1e6, 99):.1f}")

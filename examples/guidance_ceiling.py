@@ -110,7 +110,9 @@ def trial(job: tuple[Args, str, float, float, int]) -> tuple[str, str, float, fl
         return name, episode.outcome.cause, episode.outcome.time, np.nan, np.nan
     model = NumpyModel.load(args.model)
     actor = GoalSeekingActor(model, args.task, gain, args.cap, args.window, args.floor)
-    guidance = GuidanceConfig(K_max=k_max, fixed_g=args.fixed_g, tau_g=args.tau_g)
+    guidance = GuidanceConfig(
+        K_max=k_max, fixed_g=args.fixed_g, tau_g=args.tau_g, direction="actor"
+    )
     episode = run_episode(args.task, "ours", skill, args.seed + i, model=actor, guidance=guidance)
     f, names = episode.frames, get_task(args.task).feature_names()
     near = [

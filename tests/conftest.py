@@ -80,6 +80,7 @@ def tiny_learn_config(**changes):
         "n_perturbed": 2,
         "batch_size": 64,
         "heldout_fraction": 0.34,
+        "chunk_steps": 20,
     }
     return LearnConfig(**{**small, **changes})
 

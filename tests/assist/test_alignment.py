@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from teleguide.assist.guidance import Guidance, GuidanceConfig
+from teleguide.assist.guidance import DIRECTIONS, Guidance, GuidanceConfig
 from teleguide.data.schema import (
     ENVIRONMENT,
     STATE,
@@ -37,7 +37,7 @@ class TowardAligned:
     calibration = _Calibration()
     obs_dim, act_dim = 60, 16
     observation_keys = (STATE, ENVIRONMENT)
-    directions = ("actor",)
+    directions = DIRECTIONS  # the stub's action, whichever is asked
 
     def evaluate(self, s, a, failure=True, direction="actor"):
         pi = np.zeros((len(s), 16))

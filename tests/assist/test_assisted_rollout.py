@@ -97,11 +97,11 @@ def test_every_law_and_the_fitted_warning_run_in_closed_loop(tiny_model, law):
     f = episode.frames
     assert np.isfinite(f["assist.tau_guide"]).all() and np.isfinite(f["assist.g"]).all()
     assert np.abs(f["assist.tau_guide"]).max() <= guidance.tau_max
-    # ours_paper keeps the paper's law and risk whatever the evaluation configures.
+    # ours_paper keeps the paper's law, risk and actor whatever the evaluation configures.
     paper = run_episode(
         "peg_insert", "ours_paper", "novice", 3, model=tiny_model, guidance=guidance
     )
-    attractor = GuidanceConfig(law="attractor")
+    attractor = GuidanceConfig(law="attractor", direction="actor", K_max=1.0)
     default = run_episode("peg_insert", "ours", "novice", 3, model=tiny_model, guidance=attractor)
     np.testing.assert_array_equal(
         paper.frames["assist.tau_guide"], default.frames["assist.tau_guide"]
@@ -118,24 +118,24 @@ def test_the_checkpoint_carries_its_fitted_warning(tiny_model):
     assert warning.threshold == json.loads((tiny_model / "risk.json").read_text())["threshold"]
 
 
-def test_the_chunk_direction_runs_in_closed_loop_and_the_paper_row_ignores_it(
+def test_the_chunk_directions_run_in_closed_loop_and_the_paper_row_ignores_them(
     collected, tmp_path, tiny_learn
 ):
     from teleguide.learn.train import train
 
     config = tiny_learn(steps=20, log_every=5, save_every=10, chunk_frames=3, chunk_steps=15)
     train(collected, tmp_path / "chunk", config, progress=False)
-    chunk = GuidanceConfig(direction="chunk", law="attractor")
     model = tmp_path / "chunk"
-    episode = run_episode("peg_insert", "ours", "novice", 3, model=model, guidance=chunk)
-    f = episode.frames
-    assert np.isfinite(f["assist.tau_guide"]).all()
-    assert np.abs(f["assist.tau_guide"]).max() <= chunk.tau_max
-    actor = run_episode(
-        "peg_insert", "ours", "novice", 3, model=model, guidance=replace(chunk, direction="actor")
-    )
-    assert not np.array_equal(f["assist.a_assist"], actor.frames["assist.a_assist"])
-    paper = run_episode("peg_insert", "ours_paper", "novice", 3, model=model, guidance=chunk)
-    np.testing.assert_array_equal(
-        paper.frames["assist.tau_guide"], actor.frames["assist.tau_guide"]
-    )
+    actor_config = GuidanceConfig(direction="actor", law="attractor", K_max=1.0)
+    actor = run_episode("peg_insert", "ours", "novice", 3, model=model, guidance=actor_config)
+    for direction in ("chunk", "prior"):
+        guidance = replace(actor_config, direction=direction)
+        episode = run_episode("peg_insert", "ours", "novice", 3, model=model, guidance=guidance)
+        f = episode.frames
+        assert np.isfinite(f["assist.tau_guide"]).all()
+        assert np.abs(f["assist.tau_guide"]).max() <= guidance.tau_max
+        assert not np.array_equal(f["assist.a_assist"], actor.frames["assist.a_assist"])
+        paper = run_episode("peg_insert", "ours_paper", "novice", 3, model=model, guidance=guidance)
+        np.testing.assert_array_equal(
+            paper.frames["assist.tau_guide"], actor.frames["assist.tau_guide"]
+        )

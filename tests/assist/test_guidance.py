@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from teleguide.assist.guidance import (
+    DIRECTIONS,
     LAWS,
     RISK_SOURCES,
     Guidance,
@@ -61,7 +62,7 @@ class StubModel:
 
     obs_dim, act_dim = 10, 16
     observation_keys = ("observation.state",)
-    directions = ("actor",)
+    directions = DIRECTIONS  # the stub's action, whichever is asked
 
     def evaluate(self, s, a, failure=True, direction="actor"):
         q = np.full(len(s), self.q_norm)
@@ -304,7 +305,9 @@ def test_a_warning_risk_without_a_fitted_warning_is_refused():
 
 
 def test_the_chunk_direction_needs_a_model_that_has_it():
+    actor_only = StubModel(0.5, np.zeros(16))
+    actor_only.directions = ("actor",)  # a checkpoint trained without --chunk-frames
     with pytest.raises(ConfigError, match="chunk-frames"):
-        Guidance(StubModel(0.5, np.zeros(16)), GuidanceConfig(direction="chunk"), SLICES, GAINS)
+        Guidance(actor_only, GuidanceConfig(direction="chunk"), SLICES, GAINS)
     with pytest.raises(ConfigError, match="actor"):
         GuidanceConfig(direction="diffusion")  # type: ignore[arg-type]

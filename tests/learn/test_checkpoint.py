@@ -19,7 +19,7 @@ from teleguide.learn.networks import Model
 @pytest.fixture
 def saved(tmp_path):
     torch.manual_seed(0)
-    config = LearnConfig(hidden=48, depth=3)
+    config = LearnConfig(hidden=48, depth=3, chunk_frames=0)  # the model below has none
     model = Model(20, 6, 48, 3, config.q_bound)
     model.norm.fit(torch.randn(500, 20) * 3 + 1, torch.rand(500, 6) * 4 - 1)
     info = checkpoint.model_info(config, 20, 6, dataset={"fingerprint": "x"})

@@ -114,7 +114,7 @@ def test_the_chunk_direction_leaves_the_critic_and_actor_bitwise_as_they_were(
     from teleguide.learn.export import NumpyModel
     from teleguide.learn.train import train
 
-    plain = tiny_learn(steps=20, log_every=5, save_every=10)
+    plain = tiny_learn(steps=20, log_every=5, save_every=10, chunk_frames=0)
     chunked = replace(plain, chunk_frames=3, chunk_candidates=4, chunk_steps=15)
     train(collected, tmp_path / "plain", plain, progress=False)
     train(collected, tmp_path / "chunk", chunked, progress=False)

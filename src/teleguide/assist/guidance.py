@@ -67,10 +67,10 @@ class GuidanceConfig:
     """Algorithm 2's parameters, with the paper's names (leader joints are small servos)."""
 
     K_min: float = 0.0  # Nm s/rad, stiffness of the velocity attractor when safe
-    # Nm s/rad, when the score says failure. 1, above the 0.2-0.5 starting range the
-    # design began from: chosen on peg validation operators, where 0.3 left more jams
-    # than 1 and 2 did no better (docs/results.md, "How the defaults were chosen").
-    K_max: float = 1.0
+    # Nm s/rad, when the score says failure: 0.5, chosen with the law and the direction
+    # below (docs/results.md, "Assistance chosen on validation operators"). The paper's
+    # row (ours_paper) keeps the 1 it was built with.
+    K_max: float = 0.5
     D_0: float = 0.02  # Nm s/rad, constant damping
     tau_max: float = 0.8  # Nm per joint
     tau_rate: float = 15.0  # Nm/s per joint
@@ -82,19 +82,21 @@ class GuidanceConfig:
     dt_pi: float = 0.04  # s
     dt_s: float = 0.002  # s
     fixed_g: float | None = None  # constant intensity (the ours_const_g ablation)
-    # The torque law on the leaders (module docstring). "anisotropic", chosen on validation
-    # operators (seeds 70000-70019, four tasks, docs/results.md): with it ours completed 54
-    # of 80 trials against factr's 50, where the paper's attractor at this K_max lost 14
-    # and rescued 8, and the correction law lost 49. It only resists, never pushes.
-    # (ours_paper keeps the attractor.)
-    law: Law = "anisotropic"
+    # The torque law on the leaders (module docstring) and where a_assist comes from:
+    # "actor", the paper's (the model's actor, trained with LearnConfig.actor_objective),
+    # "chunk", the chunk critic's choice among the behaviour prior's draws and the
+    # operator's own command (a model trained with LearnConfig.chunk_frames > 0;
+    # learn/chunk.py), or "prior", that prior's mean unranked (the control for what the
+    # ranking adds). The attractor toward the prior's mean at K_max 0.5, chosen on
+    # validation operators (seeds 70000-70019, four tasks, docs/results.md) among the
+    # points that meet the policy tick's latency goal: ours completed 57 of 80 trials
+    # against factr's 50 (10 rescued, 3 lost). The chunk critic's ranking did as well on
+    # average over K_max (59 at 1, 53 at 0.5) and costs twice the actor's policy tick;
+    # the attractor with the actor lost 14 and rescued 8, and the anisotropic law with
+    # it, the choice before, completed 54. (ours_paper keeps the attractor and the actor.)
+    law: Law = "attractor"
     risk: RiskSource = "q"  # what sets the intensity g (module docstring)
-    # Where a_assist comes from: "actor", the paper's (the model's actor, trained with
-    # LearnConfig.actor_objective), "chunk", the chunk critic's choice among the
-    # behaviour prior's draws and the operator's own command (a model trained with
-    # LearnConfig.chunk_frames > 0; learn/chunk.py), or "prior", that prior's mean
-    # unranked (the control for what the ranking adds).
-    direction: Direction = "actor"
+    direction: Direction = "prior"
     # Slope of g per unit of logit of the warning above its alarm: g reaches 0.46 at odds
     # e times the alarm's, 0.76 at e^2 (with "warning" or "max").
     kappa_warning: float = 1.0

@@ -67,8 +67,9 @@ class LearnConfig:
     # the 0.2-0.6 s a corrective manoeuvre takes), fitted to the episodes' outcomes, and a
     # Gaussian behaviour prior of those chunk actions fitted to all the training data; at
     # run time the critic picks the best of the operator's command, the prior's mean and
-    # chunk_candidates draws from it (GuidanceConfig.direction "chunk"). 0: none.
-    chunk_frames: int = 0
+    # chunk_candidates draws from it (GuidanceConfig.direction "chunk"; "prior", the
+    # default assistance's, takes the prior's mean). 0: none (a model for the actor only).
+    chunk_frames: int = 10
     chunk_candidates: int = 16
     chunk_steps: int = 4000  # updates of the chunk critic and prior, batch_size each
     chunk_lr: float = 3e-4

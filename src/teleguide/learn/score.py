@@ -31,6 +31,7 @@ def learn_config(info: dict) -> LearnConfig:
     values: dict[str, Any] = {
         k: tuple(v) if isinstance(v, list) else v for k, v in info["learn"].items()
     }
+    values.setdefault("chunk_frames", 0)  # older checkpoints have no chunk direction
     return LearnConfig(**{k: v for k, v in values.items() if k in known})
 
 

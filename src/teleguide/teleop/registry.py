@@ -46,6 +46,7 @@ class MethodSpec:
     law: Law | None = None
     risk: RiskSource | None = None
     direction: Direction | None = None
+    K_max: float | None = None  # Nm s/rad, GuidanceConfig.K_max, pinned likewise
     # The checkpoint an assisted method reads is MODELS/<task><model_variant>.
     model_variant: str = ""
 
@@ -60,10 +61,10 @@ class MethodSpec:
             raise ConfigError(f"method {self.name}: assistance needs a leader arm")
         if self.fixed_g is not None and (self.assist is None or not 0 <= self.fixed_g <= 1):
             raise ConfigError(f"method {self.name}: fixed_g needs assistance and 0 <= g <= 1")
-        pinned = (self.law, self.risk, self.direction)
+        pinned = (self.law, self.risk, self.direction, self.K_max)
         if any(x is not None for x in pinned) and self.assist is None:
             raise ConfigError(
-                f"method {self.name}: a guidance law, risk or direction needs assistance"
+                f"method {self.name}: a guidance law, risk, direction or K_max needs assistance"
             )
         if self.law is not None:
             check_name("guidance law", self.law, LAWS)
@@ -84,7 +85,7 @@ class MethodSpec:
 
     def guidance_for(self, configured: GuidanceConfig) -> GuidanceConfig:
         """The guidance this method runs when the evaluation configures ``configured``:
-        what the method pins (its intensity, law, risk, direction) replaces what was
+        what the method pins (its intensity, law, risk, direction, K_max) replaces what was
         configured."""
         return replace(
             configured,
@@ -92,6 +93,7 @@ class MethodSpec:
             law=self.law if self.law is not None else configured.law,
             risk=self.risk if self.risk is not None else configured.risk,
             direction=self.direction if self.direction is not None else configured.direction,
+            K_max=self.K_max if self.K_max is not None else configured.K_max,
         )
 
 
@@ -133,6 +135,7 @@ METHODS = {  # name -> MethodSpec
             law="attractor",
             risk="q",
             direction="actor",
+            K_max=1.0,  # the gain the paper's row was built and measured with
         ),
         MethodSpec(
             name="ours_no_cql",
@@ -147,6 +150,13 @@ METHODS = {  # name -> MethodSpec
             leader="factr",
             assist="guided",
             model_variant="_no_aux",
+        ),
+        MethodSpec(
+            name="ours_chunk",
+            description="ours with the behaviour prior's draws ranked by the chunk critic",
+            leader="factr",
+            assist="guided",
+            direction="chunk",
         ),
         MethodSpec(
             name="ours_const_g",
