@@ -15,11 +15,17 @@ def test_rows_are_scores_of_the_held_out_approach(load_example, tiny_model):
     info = json.loads((tiny_model / "config.json").read_text())["dataset"]
     assert (train, heldout) == (info["train_episodes"], info["heldout_episodes"])
     rows = example.preference(args, dataset, heldout)
-    assert len(rows) > 0 and rows.shape[1] == 4 and np.isfinite(rows).all()
+    assert len(rows) > 0 and rows.shape[1] == 5 and np.isfinite(rows).all()
     # With no push the two scores meet, and nothing else depends on the push.
     small = example.preference(replace(args, speed=1e-9), dataset, heldout)
     np.testing.assert_allclose(small[:, 0], 0.0, atol=1e-4)
     np.testing.assert_allclose(small[:, 1:], rows[:, 1:])
+    # The chunk critic on the same frames; the last column says where the chunk
+    # direction kept the operator's command.
+    chunk = example.preference(replace(args, critic="chunk"), dataset, heldout)
+    assert chunk.shape == rows.shape and np.isfinite(chunk).all()
+    assert set(np.unique(chunk[:, 4])) <= {0.0, 1.0}
+    np.testing.assert_allclose(chunk[:, 3], rows[:, 3])  # the operator's own speed
 
 
 def test_the_linear_share_is_one_for_a_linear_command_and_none_for_noise(load_example):

@@ -185,8 +185,8 @@ class Guidance:
         if model is not None and config.direction not in model.directions:
             raise ConfigError(
                 f"guidance direction {config.direction!r}: the model has "
-                f"{', '.join(model.directions)} (the chunk direction needs a model trained "
-                "with --chunk-frames)"
+                f"{', '.join(model.directions)} (train with --chunk-frames, which resumes a "
+                "finished checkpoint, or set --guidance.direction actor)"
             )
         self.warning = None if model is None or config.risk == "q" else model.warning
         if model is not None and config.risk != "q":

@@ -123,13 +123,13 @@ METHODS = {  # name -> MethodSpec
         ),
         MethodSpec(
             name="ours",
-            description="factr plus value-guided impedance on the leaders, the configured law",
+            description="factr plus value-guided impedance on the leaders, as configured",
             leader="factr",
             assist="guided",
         ),
         MethodSpec(
             name="ours_paper",
-            description="the paper's Ours-LF: factr plus the velocity attractor set by Q~",
+            description="the paper's Ours-LF: factr plus the attractor to the actor, set by Q~",
             leader="factr",
             assist="guided",
             law="attractor",
