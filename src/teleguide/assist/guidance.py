@@ -1,7 +1,9 @@
 """Value-guided impedance assistance (Algorithm 2), for both arms. NumPy only.
 
-Policy tick (every ``dt_pi``): ``a_assist = pi(s)``, ``Q~ = norm(Q(s, a_tele))``;
-per arm the follower increment ``a_assist * dt_pi`` maps to the leader through
+Policy tick (every ``dt_pi``): ``a_assist = pi(s)`` from the configured direction
+(``GuidanceConfig.direction``: the actor, the chunk critic's choice among the behaviour
+prior's draws and the operator's command, or the prior's mean), ``Q~ = norm(Q(s,
+a_tele))``; per arm the follower increment ``a_assist * dt_pi`` maps to the leader through
 ``S^-1``, saturated per joint at ``dq_max``: ``dq_des = sat(S^-1 a_assist dt_pi) / dt_pi``.
 The intensity ``g`` comes from the configured risk (``GuidanceConfig.risk``):
 
