@@ -97,7 +97,7 @@ def evaluate(
 
 
 def sweep(config: Annotated[SweepConfig, Whole] = SweepConfig()) -> None:
-    """A grid of guidance settings (laws x risks x K_max), each ``ours`` against one
+    """A grid of guidance settings (laws x risks x K_max x directions), each ``ours`` against one
     ``factr`` run on the same validation trials (resumable); writes and prints OUT/sweep.md
     (per task and pooled: rescued / lost with McNemar's p, RMST, SCT, paired time)."""
     from teleguide.eval.sweep import sweep as run

@@ -93,7 +93,8 @@ class GuidanceConfig:
     # validation operators (seeds 70000-70019, four tasks, docs/results.md) among the
     # points that meet the policy tick's latency goal: ours completed 57 of 80 trials
     # against factr's 50 (10 rescued, 3 lost). The chunk critic's ranking did as well on
-    # average over K_max (59 at 1, 53 at 0.5) and costs twice the actor's policy tick;
+    # average over K_max (59 at 1, 53 at 0.5) but misses the policy tick's latency goal
+    # (p99 about 220 us, the actor's about 90; benchmarks/assist_latency.py);
     # the attractor with the actor lost 14 and rescued 8, and the anisotropic law with
     # it, the choice before, completed 54. (ours_paper keeps the attractor and the actor.)
     law: Law = "attractor"

@@ -225,8 +225,8 @@ class NumpyModel:
         self, s: np.ndarray, a: np.ndarray, failure: bool = True, direction: str = "actor"
     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         """``min(Q1, Q2)``, the failure probability (None unless ``failure``) and the
-        direction's action (the actor's, or the chunk critic's choice), for raw
-        observations ``s`` and actions ``a`` (batch first)."""
+        direction's action (the actor's, the chunk critic's choice, or the behaviour
+        prior's mean), for raw observations ``s`` and actions ``a`` (batch first)."""
         if direction not in self._stacks:
             raise ConfigError(
                 f"direction {direction!r}: this model has {', '.join(self.directions)} "
