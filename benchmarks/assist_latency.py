@@ -26,9 +26,11 @@ import torch
 
 from teleguide.arms import N_JOINTS, SIDES
 from teleguide.assist.guidance import Guidance, GuidanceConfig
+from teleguide.data.history import History
 from teleguide.data.schema import (
     action_slices,
     action_vector,
+    contact_vector,
     observation_size,
     observation_vector,
 )
@@ -122,9 +124,12 @@ def main(calls: int = 10_000) -> None:
     for name, (config, direction) in sizes.items():
         guidance, weight_bytes = _guidance(config, env_dim, direction)
 
-        def policy_tick(guidance=guidance):
+        history = History()  # the session updates it every frame, as here
+
+        def policy_tick(guidance=guidance, history=history):
             keys = guidance.model.observation_keys
-            obs = observation_vector(leader, follower, environment, keys)
+            features = history.update(time.perf_counter(), contact_vector(follower))
+            obs = observation_vector(leader, follower, environment, keys, features)
             guidance.policy_tick(0.0, obs, action_vector(command))
 
         def servo_tick(guidance=guidance):

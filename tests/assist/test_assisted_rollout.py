@@ -90,6 +90,43 @@ def test_the_assistance_reads_the_observation_the_model_was_trained_on(tiny_mode
     np.testing.assert_allclose(np.array(seen), recorded, rtol=1e-6, atol=1e-6)
 
 
+def test_the_features_with_memory_read_online_as_the_dataset_gives_them(
+    collected, tiny_learn, tmp_path
+):
+    """A model that reads the elapsed time and the contact load sees, at every policy
+    tick, the values training computes from the recorded episode."""
+    from teleguide.data.history import history_columns
+    from teleguide.learn.train import train
+    from teleguide.sim.episode import episode_frames
+
+    keys = (
+        "observation.state",
+        "observation.environment_state",
+        "observation.contact_torque",
+        "observation.elapsed",
+        "observation.contact_load",
+    )
+    train(
+        collected,
+        tmp_path,
+        tiny_learn(steps=4, save_every=4, observation_keys=keys),
+        progress=False,
+    )
+    seen: list[np.ndarray] = []
+
+    def watch(run):
+        tick = run.guided.policy_tick
+        run.guided.policy_tick = lambda t, obs, a: seen.append(obs.copy()) or tick(t, obs, a)
+
+    episode = run_episode("peg_insert", "ours", "expert", 4, model=tmp_path, setup=watch)
+    rows = episode_frames(episode)
+    rows = {**rows, **history_columns(rows, "the live episode")}
+    recorded = np.concatenate([rows[k].reshape(len(rows[k]), -1) for k in keys], axis=1)
+    assert len(seen) == len(recorded) > 10
+    assert np.array(seen)[:, -15].max() > 1.0  # the elapsed seconds are there
+    np.testing.assert_allclose(np.array(seen), recorded, rtol=1e-5, atol=1e-5)
+
+
 @pytest.mark.parametrize("law", ["correction", "anisotropic"])
 def test_every_law_and_the_fitted_warning_run_in_closed_loop(tiny_model, law):
     guidance = GuidanceConfig(law=law, risk="max")

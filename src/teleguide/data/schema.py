@@ -32,6 +32,9 @@ STATE = "observation.state"
 ENVIRONMENT = "observation.environment_state"
 CONTACT = "observation.contact_torque"
 LEADER_TORQUE = "observation.leader_torque"
+# Features with memory (teleguide.data.history), computed from the frames, never recorded.
+ELAPSED = "observation.elapsed"
+CONTACT_LOAD = "observation.contact_load"
 ACTION = "action"
 REWARD, DONE, SUCCESS = "next.reward", "next.done", "next.success"
 IMAGES = "observation.images"  # prefix of the video features, one per camera
@@ -132,13 +135,20 @@ _ACTION_KEYS = [f"{s}_{k}" for s in SIDES for k in ACTION_PARTS]
 
 # The features a live session can assemble into a learned model's observation (which of
 # them a model reads, in which order, is its LearnConfig.observation_keys).
-LIVE_OBSERVATION = (STATE, ENVIRONMENT, CONTACT)
+LIVE_OBSERVATION = (STATE, ENVIRONMENT, CONTACT, ELAPSED, CONTACT_LOAD)
 _CONTACT_KEYS = [f"{s}_joint.tau_ext" for s in SIDES]
 
 
 def observation_size(keys: Sequence[str], environment: int) -> int:
     """Entries of the observation made of ``keys`` with ``environment`` object features."""
-    sizes = {STATE: len(state_names()), ENVIRONMENT: environment, CONTACT: len(SIDES) * N_JOINTS}
+    contact = len(SIDES) * N_JOINTS
+    sizes = {
+        STATE: len(state_names()),
+        ENVIRONMENT: environment,
+        CONTACT: contact,
+        ELAPSED: 1,
+        CONTACT_LOAD: contact,
+    }
     unknown = [k for k in keys if k not in sizes]
     if unknown:
         raise KeyError(f"no live feature {unknown}; a session can give {list(LIVE_OBSERVATION)}")
@@ -170,10 +180,12 @@ def observation_vector(
     follower: dict[str, np.ndarray],
     environment: np.ndarray,
     keys: tuple[str, ...] | list[str],
+    history: dict[str, np.ndarray] | None = None,
 ) -> np.ndarray:
     """The observation of one instant as the learned model reads it: the features
     ``keys`` side by side, each laid out as in the dataset (entries are 1-D arrays, as
-    the interfaces give them)."""
+    the interfaces give them); ``history`` holds this frame's features with memory
+    (:class:`teleguide.data.history.History`), for the keys that name them."""
     parts: list[np.ndarray] = []
     for key in keys:
         if key == STATE:
@@ -181,10 +193,19 @@ def observation_vector(
         elif key == ENVIRONMENT:
             parts.append(environment)
         elif key == CONTACT:
-            parts += [follower[k] for k in _CONTACT_KEYS]
+            parts.append(contact_vector(follower))
+        elif key in (ELAPSED, CONTACT_LOAD):
+            if history is None:
+                raise KeyError(f"{key!r} needs the session's history features; none were given")
+            parts.append(history[key])
         else:
             raise KeyError(f"no live feature {key!r}; a session can give {list(LIVE_OBSERVATION)}")
     return np.concatenate(parts)
+
+
+def contact_vector(follower: dict[str, np.ndarray]) -> np.ndarray:
+    """``observation.contact_torque`` of one frame: both followers' contact torques."""
+    return np.concatenate([follower[k] for k in _CONTACT_KEYS])
 
 
 def action_vector(command: dict[str, np.ndarray]) -> np.ndarray:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from teleguide.data.history import HISTORY_KEYS, history_columns
 from teleguide.data.labels import failure_within, step_rewards
 from teleguide.data.reader import Dataset
 from teleguide.data.schema import ACTION, CONTACT, ENVIRONMENT, STATE
@@ -44,11 +45,14 @@ def build_transitions(
     episodes: Sequence[int] | None = None,
 ) -> Transitions:
     """Transitions of the given episodes (all by default); ``horizon`` is ``H`` in
-    frames. The observation is the named features side by side."""
+    frames. The observation is the named features side by side; the features with memory
+    (:mod:`teleguide.data.history`) are computed from each episode's recorded columns."""
     chosen = [e["episode_index"] for e in dataset.episodes] if episodes is None else episodes
     parts: dict[str, list[np.ndarray]] = {f.name: [] for f in fields(Transitions)}
     for index in chosen:
         frames = dataset.episode(index)
+        if any(k in HISTORY_KEYS and k not in frames for k in observation_keys):
+            frames = {**frames, **history_columns(frames, f"{dataset.root}, episode {index}")}
         missing = [k for k in (*observation_keys, action_key) if k not in frames]
         if missing:
             hint = ""

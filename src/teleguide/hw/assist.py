@@ -15,12 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from teleguide.assist.model import AssistModel
+from teleguide.data.history import History
 from teleguide.data.schema import (
     CONTACT,
     ENVIRONMENT,
     STATE,
     action_vector,
     check_model_fits,
+    contact_vector,
     observation_vector,
 )
 from teleguide.errors import ConfigError
@@ -60,11 +62,13 @@ class PolicyTick:
     def __init__(self, guided: Guided, keys: tuple[str, ...]) -> None:
         self.guided, self.keys = guided, keys
         self._previous: Frame | None = None
+        self.history = History()  # the observation's features with memory
         self.ticks = 0
 
     def __call__(self, frame: Frame) -> bool:
         last = self._previous or frame
-        obs = observation_vector(frame.leader, frame.follower, NO_POSES, self.keys)
+        history = self.history.update(frame.t, contact_vector(frame.follower))
+        obs = observation_vector(frame.leader, frame.follower, NO_POSES, self.keys, history)
         self.guided.policy_tick(frame.t, obs, action_vector(last.command))
         self._previous = frame
         self.ticks += 1

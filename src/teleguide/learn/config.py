@@ -103,7 +103,10 @@ class LearnConfig:
     # ``--observation-keys observation.state``.
     # The followers' contact torques are in by default: a jam, a push that displaces an
     # object or an e-stop is a force event before it is a pose, and every failure
-    # prediction measured improved with them (docs/results.md).
+    # prediction measured improved with them (docs/results.md). Two features with memory
+    # may join them, computed from the recorded frames (teleguide.data.history):
+    # observation.elapsed (seconds since the start) and observation.contact_load (|tau_ext|
+    # low-passed); measured on validation splits, they did not improve the warning.
     observation_keys: tuple[str, ...] = (
         "observation.state",
         "observation.environment_state",

@@ -83,6 +83,34 @@ def _rank_counts(value: float, others: np.ndarray) -> tuple[float, float]:
     return float(np.count_nonzero(others < value)), float(np.count_nonzero(others == value))
 
 
+def time_matched_pairs(
+    risks: list[np.ndarray],
+    failure_frames: list[int | None],
+    horizon: int,
+    fps: float,
+    window_s: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The time-matched comparisons, per (failed episode, successful episode): pairs won
+    (ties counted half) and pairs compared, over the failed episode's positive frames and
+    the successful one's frames at the same time since start, ``+-window_s`` around it
+    (clipped at the start, symmetric, and only where the success lasts past it). Summed,
+    they give :func:`time_matched_auroc`; weighted, a bootstrap of it."""
+    w = max(round(window_s * fps), 0)
+    failed, successes = _by_outcome(risks, failure_frames)
+    won = np.zeros((len(failed), len(successes)))
+    pairs = np.zeros_like(won)
+    for i, (risk, f) in enumerate(failed):
+        for j in range(max(f - horizon, 0), f + 1):
+            d = min(w, j)
+            for k, success in enumerate(successes):
+                if len(success) > j + d:
+                    others = success[j - d : j + d + 1]
+                    wins, ties = _rank_counts(risk[j], others)
+                    won[i, k] += wins + 0.5 * ties
+                    pairs[i, k] += others.size
+    return won, pairs
+
+
 def time_matched_auroc(
     risks: list[np.ndarray],
     failure_frames: list[int | None],
@@ -91,21 +119,9 @@ def time_matched_auroc(
     window_s: float = 0.5,
 ) -> float:
     """AUROC of positive frames against successful episodes' frames at the same time since
-    start, ``+-window_s`` around it (clipped at the start, symmetric, and only from
-    successful episodes that last past it), so that time alone gives exactly 0.5."""
-    w = max(round(window_s * fps), 0)
-    failed, successes = _by_outcome(risks, failure_frames)
-    won = tied = pairs = 0.0
-    for risk, f in failed:
-        for j in range(max(f - horizon, 0), f + 1):
-            d = min(w, j)
-            matched = [s[j - d : j + d + 1] for s in successes if len(s) > j + d]
-            if not matched:
-                continue
-            others = np.concatenate(matched)
-            wins, ties = _rank_counts(risk[j], others)
-            won, tied, pairs = won + wins, tied + ties, pairs + others.size
-    return (won + 0.5 * tied) / pairs if pairs else float("nan")
+    start (:func:`time_matched_pairs`), so that time alone gives exactly 0.5."""
+    won, pairs = time_matched_pairs(risks, failure_frames, horizon, fps, window_s)
+    return float(won.sum() / pairs.sum()) if pairs.sum() else float("nan")
 
 
 def early_auroc(

@@ -20,6 +20,7 @@ from teleguide.arms import SIDES
 from teleguide.assist.guidance import Guidance, GuidanceConfig
 from teleguide.assist.model import AssistModel
 from teleguide.data.columns import stack_frames
+from teleguide.data.history import History
 from teleguide.data.schema import (
     ASSIST_FEATURES,
     ENVIRONMENT,
@@ -27,6 +28,7 @@ from teleguide.data.schema import (
     action_slices,
     action_vector,
     check_model_fits,
+    contact_vector,
     observation_vector,
 )
 from teleguide.errors import ConfigError
@@ -128,6 +130,7 @@ class EpisodeRun:
         self.guided = self.session.method if isinstance(self.session.method, Guided) else None
         # What the model's observation is made of (without a model, guidance ignores it).
         self._observed = model.observation_keys if model is not None else (STATE, ENVIRONMENT)
+        self.history = History()  # the observation's features with memory, frame by frame
         if exploration.std > 0:
             config = replace(exploration, servo_dt=platform.dt)
             self.session.method = Exploring(self.session.method, config, rngs["explore"])
@@ -207,7 +210,10 @@ class EpisodeRun:
             frames = self.session.frames
             last = frames[-2] if len(frames) > 1 else frame
             environment = self.features[-1]
-            obs = observation_vector(frame.leader, frame.follower, environment, self._observed)
+            history = self.history.update(frame.t, contact_vector(frame.follower))
+            obs = observation_vector(
+                frame.leader, frame.follower, environment, self._observed, history
+            )
             out = self.guided.policy_tick(frame.t, obs, action_vector(last.command))
             tau = self.guided.guidance.tau
             values = (

@@ -1,0 +1,81 @@
+"""The warning's lead, failure cause by failure cause.
+
+A median lead over every failed episode hides which failures a warning can see coming:
+an e-stop whose force rises within a frame, a cup that slides as it is set down, a
+time-out. This script re-scores each model's scored episodes (held-out, or validation
+for a ``--split validation`` model) with its own ``risk.json`` (threshold included) and
+prints, per cause, how many failures there were, how many were warned at least 0.5 s
+ahead, and the median lead; and the share of successes warned for longer than 0.5 s.
+
+    python benchmarks/warning_causes.py runs/warn/models/peg_insert runs/warn/models/box_open
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from teleguide.data.reader import load_dataset
+from teleguide.data.transitions import build_transitions
+from teleguide.learn import heldout
+from teleguide.learn.checkpoint import load
+from teleguide.learn.metrics import lead_time, longest_warning
+from teleguide.learn.risk import Risk
+
+LEAD_S = 0.5
+
+
+def by_cause(model_dir: Path) -> tuple[dict[str, list[float]], list[bool]]:
+    """Each failure cause's leads (s) and each success's alarm, on the scored episodes."""
+    model, info, calibration = load(model_dir)
+    model.eval()
+    risk = Risk.from_dict(json.loads((model_dir / "risk.json").read_text()))
+    recorded = info["dataset"]
+    dataset = load_dataset(recorded["root"], labels=recorded.get("labels"))
+    held = build_transitions(
+        dataset,
+        info["learn"]["horizon"],
+        observation_keys=recorded["observation_keys"],
+        action_key=recorded["action_key"],
+        episodes=recorded["heldout_episodes"],
+    )
+    raw = risk.raw(*heldout.risk_inputs(risk, heldout.scores(model, held), calibration))
+    causes = {int(e["episode_index"]): str(e.get("cause") or "unknown") for e in dataset.episodes}
+    leads: dict[str, list[float]] = defaultdict(list)
+    alarms: list[bool] = []
+    episodes = np.unique(held.episode_index)
+    frames = heldout.failure_frames(dataset, held)
+    for episode, values, failure in zip(
+        episodes, heldout.per_episode(held, raw), frames, strict=True
+    ):
+        smoothed = risk.smooth(values, dataset.fps)
+        if failure is None:
+            alarms.append(longest_warning(smoothed, risk.threshold) > LEAD_S * dataset.fps)
+        else:
+            lead = lead_time(smoothed, failure, risk.threshold, dataset.fps)
+            leads[causes[int(episode)]].append(lead)
+    return dict(leads), alarms
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("models", nargs="+", type=Path, help="checkpoint folders")
+    args = parser.parse_args()
+    print(f"| model | cause | failures | warned >= {LEAD_S} s ahead | median lead (s) |")
+    print("|---|---|---|---|---|")
+    for model_dir in args.models:
+        leads, alarms = by_cause(model_dir)
+        for cause, values in sorted(leads.items()):
+            ahead = sum(v >= LEAD_S for v in values)
+            median = float(np.median(values))
+            print(f"| {model_dir.name} | {cause} | {len(values)} | {ahead} | {median:.2f} |")
+        warned = sum(alarms)
+        print(f"| {model_dir.name} | (successes warned) | {len(alarms)} | {warned} | - |")
+
+
+if __name__ == "__main__":
+    main()

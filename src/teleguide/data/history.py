@@ -1,0 +1,69 @@
+"""Observation features with memory: what one frame cannot show a failure warning.
+
+Two failures a single frame hides:
+
+- **A time-out.** Whether a state is doomed depends on how long is left: the same pose
+  is fine early and a time-out late. A time-limited task is not Markov without the time
+  (Pardo et al., "Time Limits in Reinforcement Learning", 2018), so a critic of the frame
+  alone cannot rank a slow episode's last second. ``observation.elapsed`` is the seconds
+  since the episode's first frame.
+- **A load that builds up.** The followers' contact torques, sampled once per frame,
+  chatter between zero and tens of Nm while a finger or a peg presses on something (the
+  contact makes and breaks between samples), so the frame before an e-stop may read
+  zero. ``observation.contact_load`` is each joint's ``|tau_ext|`` low-passed with a
+  time constant of :data:`LOAD_TIME_CONSTANT_S`: a press that lasts reads as one.
+
+Both are computed, by one recursion (:class:`History`), frame by frame in a live session
+and from the recorded ``timestamp`` and ``observation.contact_torque`` columns of a
+dataset, so a model trained on them reads the same values when it runs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from teleguide.data.schema import CONTACT, CONTACT_LOAD, ELAPSED
+from teleguide.errors import DatasetError
+
+HISTORY_KEYS = (ELAPSED, CONTACT_LOAD)
+# Long enough to bridge the contact's make-and-break between 25 fps samples (a few
+# frames), short against the failure horizon H (1 s), so a load that ends fades in time.
+LOAD_TIME_CONSTANT_S = 0.3
+
+
+class History:
+    """One episode's history features, updated once per frame (NumPy only)."""
+
+    def __init__(self) -> None:
+        self._start: float | None = None
+        self._last: float = 0.0
+        self._load: np.ndarray | None = None
+
+    def update(self, t: float, contact_torque: np.ndarray) -> dict[str, np.ndarray]:
+        """The features at a frame recorded at time ``t`` (s) with the followers'
+        contact torques ``contact_torque``; frames must come in time order."""
+        t = float(t)
+        magnitude = np.abs(np.nan_to_num(np.asarray(contact_torque, np.float64)))
+        if self._start is None or self._load is None:
+            self._start, self._load = t, magnitude.copy()
+        else:
+            dt = max(t - self._last, 0.0)
+            alpha = 1.0 - math.exp(-dt / LOAD_TIME_CONSTANT_S)
+            self._load = self._load + alpha * (magnitude - self._load)
+        self._last = t
+        return {ELAPSED: np.array([t - self._start]), CONTACT_LOAD: self._load.copy()}
+
+
+def history_columns(frames: dict[str, np.ndarray], where: str) -> dict[str, np.ndarray]:
+    """Every history feature of one recorded episode, from its ``timestamp`` and
+    ``observation.contact_torque`` columns (``where`` names the episode in errors)."""
+    missing = [k for k in ("timestamp", CONTACT) if k not in frames]
+    if missing:
+        raise DatasetError(f"{where}: the history features need {missing}; has {sorted(frames)}")
+    times = np.asarray(frames["timestamp"], np.float64).reshape(-1)
+    contact = np.asarray(frames[CONTACT], np.float64).reshape(len(times), -1)
+    history = History()
+    rows = [history.update(t, c) for t, c in zip(times, contact, strict=True)]
+    return {key: np.stack([row[key] for row in rows]) for key in HISTORY_KEYS}

@@ -1,0 +1,63 @@
+"""The warning's benchmark scripts: ``warning_retries.py`` and ``warning_causes.py``
+re-score a model's held-out episodes with its own risk file and agree with its metrics;
+``warning_intervals.py``'s bootstrap gives known answers on constructed episodes."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+
+def test_the_split_false_alarms_add_up_to_the_models_own(tiny_model):
+    path = Path(__file__).parents[2] / "benchmarks" / "warning_retries.py"
+    spec = importlib.util.spec_from_file_location("warning_retries", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    parts = module.breakdown(tiny_model)
+    warned = sum(w for w, _ in parts.values())
+    successes = sum(n for _, n in parts.values())
+    metrics = json.loads((tiny_model / "metrics.json").read_text())
+    assert successes == metrics["heldout_episodes"] - metrics["heldout_failures"] >= 1
+    assert warned / successes == metrics["false_alarm_rate"]
+
+
+def _script(name: str):
+    path = Path(__file__).parents[2] / "benchmarks" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_leads_by_cause_count_every_held_out_episode(tiny_model):
+    leads, alarms = _script("warning_causes").by_cause(tiny_model)
+    metrics = json.loads((tiny_model / "metrics.json").read_text())
+    assert sum(len(v) for v in leads.values()) == metrics["heldout_failures"]
+    assert len(alarms) == metrics["heldout_episodes"] - metrics["heldout_failures"]
+    if alarms:
+        assert sum(alarms) / len(alarms) == metrics["false_alarm_rate"]
+
+
+def test_the_bootstrap_of_a_perfect_warning_meets_every_target_in_every_draw():
+    """Failures whose risk rises 2 s before their failure frame, successes that stay low,
+    a reference that is time alone: AUROC 1 against 0.5, a 2 s lead and no false alarm,
+    in every draw."""
+    import numpy as np
+
+    fps, n = 25.0, 200
+    ramp = np.arange(n) / fps
+    failed = [np.where(np.arange(n) >= f - 50, 1.0, 0.0) for f in (150, 170, 190)]
+    successes = [np.zeros(n) for _ in range(5)]
+    frames = [150, 170, 190] + [None] * 5
+    reference = [ramp.copy() for _ in frames]
+    out = _script("warning_intervals").bootstrap(
+        failed + successes, 0.5, reference, frames, fps, horizon=25
+    )
+    assert out["time_matched_auroc"] == (1.0, 1.0, 1.0)
+    assert out["logistic_auroc"] == (0.5, 0.5, 0.5)
+    assert out["lead_s"][0] == 2.0 and out["false_alarms"] == (0.0, 0.0, 0.0)
+    assert out["meets_all"][0] == 1.0
