@@ -20,13 +20,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import tempfile
 import time
+from dataclasses import replace
 
 import numpy as np
 import torch
 
 from teleguide.arms import N_JOINTS, SIDES
 from teleguide.assist.guidance import Guidance, GuidanceConfig
-from teleguide.data.history import History
+from teleguide.data.history import HISTORY_KEYS, History, reads_history
 from teleguide.data.schema import (
     action_slices,
     action_vector,
@@ -120,15 +121,23 @@ def main(calls: int = 10_000) -> None:
         "chunk": (default, "chunk"),
         "actor": (LearnConfig(chunk_frames=0), "actor"),
         "3x256": (LearnConfig(hidden=256, depth=3, chunk_frames=0), "actor"),
+        # The default observation and the features with memory, updated at every tick.
+        "memory": (
+            replace(default, observation_keys=(*default.observation_keys, *HISTORY_KEYS)),
+            GuidanceConfig().direction,
+        ),
     }
     for name, (config, direction) in sizes.items():
         guidance, weight_bytes = _guidance(config, env_dim, direction)
 
-        history = History()  # the session updates it every frame, as here
+        keys = guidance.model.observation_keys
+        # A session keeps the features with memory only for a model that reads them.
+        history = History() if reads_history(keys) else None
 
-        def policy_tick(guidance=guidance, history=history):
-            keys = guidance.model.observation_keys
-            features = history.update(time.perf_counter(), contact_vector(follower))
+        def policy_tick(guidance=guidance, history=history, keys=keys):
+            features = None
+            if history is not None:
+                features = history.update(time.perf_counter(), contact_vector(follower))
             obs = observation_vector(leader, follower, environment, keys, features)
             guidance.policy_tick(0.0, obs, action_vector(command))
 
@@ -161,6 +170,7 @@ def main(calls: int = 10_000) -> None:
     print(f"policy tick p99, 3x256 over 3x128 (actor): {p99['3x256'] / p99['actor']:.2f}x")
     draws = default.chunk_candidates
     print(f"policy tick p99, chunk direction ({draws} draws): {p99['chunk']:.1f} us")
+    print(f"policy tick p99, with the features with memory: {p99['memory']:.1f} us")
     print("goals: policy tick p99 <= 150 us, servo tick p99 <= 15 us")
     print(f"policy tick p99 us: {p99['default']:.1f}")
     print(f"servo tick p99 us: {np.percentile(servo * 1e6, 99):.1f}")

@@ -33,6 +33,12 @@ HISTORY_KEYS = (ELAPSED, CONTACT_LOAD)
 LOAD_TIME_CONSTANT_S = 0.3
 
 
+def reads_history(keys: tuple[str, ...] | list[str]) -> bool:
+    """Whether an observation made of ``keys`` needs a :class:`History` (a session keeps
+    none for a model that reads none, so that its policy tick costs nothing more)."""
+    return any(key in HISTORY_KEYS for key in keys)
+
+
 class History:
     """One episode's history features, updated once per frame (NumPy only)."""
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from teleguide.assist.model import AssistModel
-from teleguide.data.history import History
+from teleguide.data.history import History, reads_history
 from teleguide.data.schema import (
     CONTACT,
     ENVIRONMENT,
@@ -62,12 +62,15 @@ class PolicyTick:
     def __init__(self, guided: Guided, keys: tuple[str, ...]) -> None:
         self.guided, self.keys = guided, keys
         self._previous: Frame | None = None
-        self.history = History()  # the observation's features with memory
+        # The observation's features with memory, if the model reads them.
+        self.history = History() if reads_history(keys) else None
         self.ticks = 0
 
     def __call__(self, frame: Frame) -> bool:
         last = self._previous or frame
-        history = self.history.update(frame.t, contact_vector(frame.follower))
+        history = None
+        if self.history is not None:
+            history = self.history.update(frame.t, contact_vector(frame.follower))
         obs = observation_vector(frame.leader, frame.follower, NO_POSES, self.keys, history)
         self.guided.policy_tick(frame.t, obs, action_vector(last.command))
         self._previous = frame

@@ -20,7 +20,7 @@ from teleguide.arms import SIDES
 from teleguide.assist.guidance import Guidance, GuidanceConfig
 from teleguide.assist.model import AssistModel
 from teleguide.data.columns import stack_frames
-from teleguide.data.history import History
+from teleguide.data.history import History, reads_history
 from teleguide.data.schema import (
     ASSIST_FEATURES,
     ENVIRONMENT,
@@ -130,7 +130,8 @@ class EpisodeRun:
         self.guided = self.session.method if isinstance(self.session.method, Guided) else None
         # What the model's observation is made of (without a model, guidance ignores it).
         self._observed = model.observation_keys if model is not None else (STATE, ENVIRONMENT)
-        self.history = History()  # the observation's features with memory, frame by frame
+        # The observation's features with memory, frame by frame, if the model reads them.
+        self.history = History() if reads_history(self._observed) else None
         if exploration.std > 0:
             config = replace(exploration, servo_dt=platform.dt)
             self.session.method = Exploring(self.session.method, config, rngs["explore"])
@@ -210,7 +211,9 @@ class EpisodeRun:
             frames = self.session.frames
             last = frames[-2] if len(frames) > 1 else frame
             environment = self.features[-1]
-            history = self.history.update(frame.t, contact_vector(frame.follower))
+            history = None
+            if self.history is not None:
+                history = self.history.update(frame.t, contact_vector(frame.follower))
             obs = observation_vector(
                 frame.leader, frame.follower, environment, self._observed, history
             )
