@@ -13,37 +13,23 @@ ahead, and the median lead; and the share of successes warned for longer than 0.
 from __future__ import annotations
 
 import argparse
-import json
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
-from teleguide.data.reader import load_dataset
-from teleguide.data.transitions import build_transitions
 from teleguide.learn import heldout
-from teleguide.learn.checkpoint import load
 from teleguide.learn.metrics import lead_time, longest_warning
-from teleguide.learn.risk import Risk
+from teleguide.learn.score import load_trained
 
 LEAD_S = 0.5
 
 
 def by_cause(model_dir: Path) -> tuple[dict[str, list[float]], list[bool]]:
     """Each failure cause's leads (s) and each success's alarm, on the scored episodes."""
-    model, info, calibration = load(model_dir)
-    model.eval()
-    risk = Risk.from_dict(json.loads((model_dir / "risk.json").read_text()))
-    recorded = info["dataset"]
-    dataset = load_dataset(recorded["root"], labels=recorded.get("labels"))
-    held = build_transitions(
-        dataset,
-        info["learn"]["horizon"],
-        observation_keys=recorded["observation_keys"],
-        action_key=recorded["action_key"],
-        episodes=recorded["heldout_episodes"],
-    )
-    raw = risk.raw(*heldout.risk_inputs(risk, heldout.scores(model, held), calibration))
+    trained = load_trained(model_dir)
+    risk, raw = trained.configured_risk()
+    dataset, held = trained.dataset, trained.held
     causes = {int(e["episode_index"]): str(e.get("cause") or "unknown") for e in dataset.episodes}
     leads: dict[str, list[float]] = defaultdict(list)
     alarms: list[bool] = []

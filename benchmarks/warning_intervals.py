@@ -16,23 +16,19 @@ alarms <= 0.10): how often a held-out split of this size would show them.
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from teleguide.data.reader import load_dataset
-from teleguide.data.transitions import Transitions, build_transitions
-from teleguide.learn import checkpoint, heldout
+from teleguide.learn import heldout
 from teleguide.learn.metrics import (
     lead_time,
     longest_warning,
     threshold_for_false_alarms,
     time_matched_pairs,
 )
-from teleguide.learn.risk import Risk
-from teleguide.learn.score import learn_config
+from teleguide.learn.score import load_trained
 
 DRAWS = 2000
 TARGETS = {"auroc": 0.85, "lead_s": 0.5, "false_alarms": 0.10}
@@ -41,26 +37,10 @@ TARGETS = {"auroc": 0.85, "lead_s": 0.5, "false_alarms": 0.10}
 def held_out_risks(model_dir: Path) -> tuple[dict, list[int | None], float, int]:
     """``{"risk": (smoothed risks, threshold), "logistic": (...)}`` on the model's
     held-out episodes, their failure frames, the fps and ``H``."""
-    model, info, calibration = checkpoint.load(model_dir)
-    model.eval()
-    config = learn_config(info)
-    recorded = info["dataset"]
-    dataset = load_dataset(recorded["root"], labels=recorded.get("labels"))
-
-    def build(episodes) -> Transitions:
-        return build_transitions(
-            dataset,
-            config.horizon,
-            observation_keys=recorded["observation_keys"],
-            action_key=recorded["action_key"],
-            episodes=episodes,
-        )
-
-    train, held = build(recorded["train_episodes"]), build(recorded["heldout_episodes"])
-    fit = build(recorded["calibration_episodes"]) if recorded.get("calibration_episodes") else train
-    fps = dataset.fps
-    risk = Risk.from_dict(json.loads((model_dir / "risk.json").read_text()))
-    raw = risk.raw(*heldout.risk_inputs(risk, heldout.scores(model, held), calibration))
+    trained = load_trained(model_dir)
+    config, train, fit, held = trained.config, trained.train, trained.fit, trained.held
+    fps = trained.dataset.fps
+    risk, raw = trained.configured_risk()
     chosen = [risk.smooth(r, fps) for r in heldout.per_episode(held, raw)]
     # The reference, as heldout.evaluate scores it: smoothed alike, thresholded on the
     # calibration successes at the configured target.
@@ -72,7 +52,7 @@ def held_out_risks(model_dir: Path) -> tuple[dict, list[int | None], float, int]
     reference = [smoothing.smooth(r, fps) for r in heldout.per_episode(held, held_raw)]
     reference_threshold = threshold_for_false_alarms(wins, config.false_alarm_target, fps)
     risks = {"risk": (chosen, risk.threshold), "logistic": (reference, reference_threshold)}
-    return risks, heldout.failure_frames(dataset, held), fps, config.horizon
+    return risks, heldout.failure_frames(trained.dataset, held), fps, config.horizon
 
 
 def intervals(model_dir: Path, seed: int = 0) -> dict[str, tuple[float, float, float]]:

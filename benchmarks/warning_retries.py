@@ -13,35 +13,21 @@ successes on the first attempt and among retried successes.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
-from teleguide.data.reader import load_dataset
-from teleguide.data.transitions import build_transitions
 from teleguide.learn import heldout
-from teleguide.learn.checkpoint import load
 from teleguide.learn.metrics import longest_warning
-from teleguide.learn.risk import Risk
+from teleguide.learn.score import load_trained
 
 
 def breakdown(model_dir: Path, false_alarm_s: float = 0.5) -> dict[str, tuple[int, int]]:
     """``{"first attempt": (warned, successes), "retried": (warned, successes)}`` on the
     model's scored episodes."""
-    model, info, calibration = load(model_dir)
-    risk = Risk.from_dict(json.loads((model_dir / "risk.json").read_text()))
-    recorded = info["dataset"]
-    dataset = load_dataset(recorded["root"])
-    held = build_transitions(
-        dataset,
-        info["learn"]["horizon"],
-        observation_keys=recorded["observation_keys"],
-        action_key=recorded["action_key"],
-        episodes=recorded["heldout_episodes"],
-    )
-    scores = heldout.scores(model, held)
-    raw = risk.raw(*heldout.risk_inputs(risk, scores, calibration))
+    trained = load_trained(model_dir)
+    risk, raw = trained.configured_risk()
+    dataset, held = trained.dataset, trained.held
     attempts = {int(e["episode_index"]): int(e.get("attempts", 1)) for e in dataset.episodes}
     frames = int(false_alarm_s * dataset.fps)
     counts = {"first attempt": [0, 0], "retried": [0, 0]}

@@ -12,16 +12,21 @@ configured risk and target than the training run's; every risk is reported eithe
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
+import json
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
-from teleguide.data.reader import load_dataset
+import numpy as np
+
+from teleguide.data.reader import Dataset, load_dataset
 from teleguide.data.transitions import Transitions, build_transitions
 from teleguide.errors import CheckpointError
 from teleguide.learn import checkpoint, heldout
+from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import LearnConfig
-from teleguide.learn.risk import Risk, RiskName
+from teleguide.learn.networks import Model
+from teleguide.learn.risk import RISK_FILE, Risk, RiskName
 
 
 def learn_config(info: dict) -> LearnConfig:
@@ -35,6 +40,74 @@ def learn_config(info: dict) -> LearnConfig:
     return LearnConfig(**{k: v for k, v in values.items() if k in known})
 
 
+def _transitions(
+    info: dict, config: LearnConfig, dataset: Dataset, episodes: list[int] | None
+) -> Transitions:
+    """``episodes`` of ``dataset`` (all with None) as the checkpoint of ``info`` reads them."""
+    recorded = info["dataset"]
+    return build_transitions(
+        dataset,
+        config.horizon,
+        observation_keys=recorded["observation_keys"],
+        action_key=recorded["action_key"],
+        episodes=episodes,
+    )
+
+
+@dataclass(frozen=True)
+class Trained:
+    """A checkpoint and the episodes of its dataset it was trained, calibrated and scored
+    on, as transitions (``fit`` is ``train`` for a model that kept no calibration
+    episodes; ``held`` its held-out, or validation, episodes)."""
+
+    directory: Path
+    model: Model
+    info: dict
+    calibration: Calibration
+    config: LearnConfig
+    dataset: Dataset
+    train: Transitions
+    fit: Transitions
+    held: Transitions
+
+    def transitions(self, dataset: Dataset, episodes: list[int] | None) -> Transitions:
+        """``episodes`` of ``dataset`` (all with None) as this model reads them."""
+        return _transitions(self.info, self.config, dataset, episodes)
+
+    def configured_risk(self) -> tuple[Risk, np.ndarray]:
+        """The checkpoint's fitted warning (its ``risk.json``, threshold included) and its
+        raw risk at every held-out frame."""
+        path = self.directory / RISK_FILE
+        try:
+            risk = Risk.from_dict(json.loads(path.read_text()))
+        except (OSError, ValueError, CheckpointError) as error:
+            raise CheckpointError(f"{path}: {error}") from None
+        scores = heldout.scores(self.model, self.held)
+        return risk, risk.raw(*heldout.risk_inputs(risk, scores, self.calibration))
+
+
+def load_trained(model_dir: Path | str) -> Trained:
+    """The checkpoint at ``model_dir`` in eval mode, with its episodes; refused, naming
+    the folder, when its dataset no longer holds what it was trained on."""
+    model_dir = Path(model_dir)
+    model, info, calibration = checkpoint.load(model_dir)
+    model.eval()
+    config = learn_config(info)
+    recorded = info["dataset"]
+    dataset = load_dataset(recorded["root"], labels=recorded.get("labels"))
+    train = _transitions(info, config, dataset, recorded["train_episodes"])
+    seen = checkpoint.fingerprint([train.observations, train.actions])
+    if seen != recorded["fingerprint"]:
+        raise CheckpointError(
+            f"{model_dir}: its training episodes in {recorded['root']} are not what it was "
+            "trained on (the dataset changed); its warning cannot be refitted"
+        )
+    calibration_ids = recorded.get("calibration_episodes") or []
+    fit = _transitions(info, config, dataset, calibration_ids) if calibration_ids else train
+    held = _transitions(info, config, dataset, recorded["heldout_episodes"])
+    return Trained(model_dir, model, info, calibration, config, dataset, train, fit, held)
+
+
 def score(
     model_dir: Path | str,
     dataset_dir: Path | str | None = None,
@@ -44,40 +117,22 @@ def score(
 ) -> tuple[dict, Risk]:
     """``metrics.json``'s content for the scored episodes, and the configured risk with its
     threshold. ``dataset_dir`` None: the model's own held-out (or validation) episodes."""
-    model_dir = Path(model_dir)
-    model, info, calibration = checkpoint.load(model_dir)
-    model.eval()
-    config = learn_config(info)
+    trained = load_trained(model_dir)
+    config = trained.config
     if risk is not None:  # checked as the config is rebuilt
         config = replace(config, risk=risk)
     if false_alarm_target is not None:
         config = replace(config, false_alarm_target=false_alarm_target)
-    recorded = info["dataset"]
-    source = load_dataset(recorded["root"], labels=recorded.get("labels"))
-
-    def build(dataset, episodes) -> Transitions:
-        return build_transitions(
-            dataset,
-            config.horizon,
-            observation_keys=recorded["observation_keys"],
-            action_key=recorded["action_key"],
-            episodes=episodes,
-        )
-
-    train = build(source, recorded["train_episodes"])
-    seen = checkpoint.fingerprint([train.observations, train.actions])
-    if seen != recorded["fingerprint"]:
-        raise CheckpointError(
-            f"{model_dir}: its training episodes in {recorded['root']} are not what it was "
-            "trained on (the dataset changed); its warning cannot be refitted"
-        )
-    calibration_ids = recorded.get("calibration_episodes") or []
-    fit = build(source, calibration_ids) if calibration_ids else train
-    if dataset_dir is None:
-        target, held = source, build(source, recorded["heldout_episodes"])
-    else:
+    target, held = trained.dataset, trained.held
+    if dataset_dir is not None:
         target = load_dataset(dataset_dir, labels=labels)
-        held = build(target, None)
+        held = trained.transitions(target, None)
     return heldout.evaluate(
-        model, calibration, target, train=train, fit=fit, held=held, config=config
+        trained.model,
+        trained.calibration,
+        target,
+        train=trained.train,
+        fit=trained.fit,
+        held=held,
+        config=config,
     )
