@@ -40,9 +40,10 @@ def test_a_chattering_press_reads_as_one_load_and_fades_after():
     assert np.all(load[:, None] >= 0)
 
 
-def test_nan_contact_reads_as_no_load_not_nan():
+def test_nan_or_infinite_contact_reads_as_no_load():
     contact = np.full((5, 14), 4.0)
     contact[2, :] = np.nan
+    contact[2, 3] = np.inf
     out = _run(contact)
     assert np.isfinite(out[CONTACT_LOAD]).all()
     assert out[CONTACT_LOAD][2, 0] < out[CONTACT_LOAD][1, 0]

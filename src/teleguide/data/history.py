@@ -51,7 +51,9 @@ class History:
         """The features at a frame recorded at time ``t`` (s) with the followers'
         contact torques ``contact_torque``; frames must come in time order."""
         t = float(t)
-        magnitude = np.abs(np.nan_to_num(np.asarray(contact_torque, np.float64)))
+        magnitude = np.abs(np.asarray(contact_torque, np.float64))
+        if not np.isfinite(magnitude).all():  # a bad reading is no load, not a spike
+            magnitude = np.where(np.isfinite(magnitude), magnitude, 0.0)
         if self._start is None or self._load is None:
             self._start, self._load = t, magnitude.copy()
         else:
