@@ -61,3 +61,22 @@ def test_the_bootstrap_of_a_perfect_warning_meets_every_target_in_every_draw():
     assert out["logistic_auroc"] == (0.5, 0.5, 0.5)
     assert out["lead_s"][0] == 2.0 and out["false_alarms"] == (0.0, 0.0, 0.0)
     assert out["meets_all"][0] == 1.0
+
+
+def test_the_failure_geometry_reads_the_object_features_before_the_failure(
+    collected, capsys, monkeypatch
+):
+    """The collected peg episodes (seed 1 knocks the peg over): the knocked peg has moved
+    from its start at its failure frame; the table has a row per group."""
+    from teleguide.data.reader import load_dataset
+
+    dataset = load_dataset(collected)
+    causes = {e["cause"] for e in dataset.episodes if e["outcome"] == "failure"}
+    assert "peg_knocked_over" in causes
+    args = ["x", str(collected), "--cause", "peg_knocked_over", "--drift", "peg"]
+    monkeypatch.setattr(sys, "argv", [*args, "--tolerance", "0.001"])
+    _script("failure_geometry").main()
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")]
+    knocked = next(r for r in rows if r.startswith("| peg_knocked_over |"))
+    at_failure = knocked.split("|")[3]  # "median cm, beyond" at the failure frame
+    assert float(at_failure.split(",")[1]) == 1.0  # the knocked peg is off its start
