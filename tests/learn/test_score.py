@@ -59,3 +59,19 @@ def test_the_cli_writes_strict_json(tiny_model, collected, tmp_path, capsys):
     text = out.read_text()
     assert "NaN" not in text and json.loads(text)["heldout_episodes"] == 3
     assert f"wrote {out}" in capsys.readouterr().out
+
+
+def test_a_checkpoint_without_its_warning_is_refused_by_file(tiny_model, tmp_path):
+    """The loader of the warning scripts reads the checkpoint's own risk; without its
+    ``risk.json`` the error names the file."""
+    from teleguide.learn.score import load_trained
+
+    copy = tmp_path / "model"
+    shutil.copytree(tiny_model, copy)
+    trained = load_trained(copy)
+    risk, raw = trained.configured_risk()
+    assert raw.shape == (len(trained.held),)
+    assert risk.threshold == json.loads((copy / "risk.json").read_text())["threshold"]
+    (copy / "risk.json").unlink()
+    with pytest.raises(CheckpointError, match=r"model/risk.json"):
+        trained.configured_risk()
