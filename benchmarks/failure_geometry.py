@@ -34,10 +34,11 @@ def main() -> None:
     parser.add_argument("--distance", nargs=2, metavar=("A", "B"))
     parser.add_argument("--drift", metavar="A")
     parser.add_argument("--tolerance", type=float, required=True, help="m")
+    parser.add_argument("--labels", type=Path, help="a labels file for the outcomes")
     args = parser.parse_args()
     if (args.distance is None) == (args.drift is None):
         parser.error("give one of --distance A B or --drift A")
-    dataset = load_dataset(args.dataset)
+    dataset = load_dataset(args.dataset, labels=args.labels)
     names = dataset.features[ENVIRONMENT]["names"]
 
     def columns(body: str) -> list[int]:
@@ -51,13 +52,16 @@ def main() -> None:
     second = None if args.drift else columns(args.distance[1])
     groups: dict[str, list[list[float]]] = {args.cause: [], "success": []}
     for episode in dataset.episodes:
-        group = "success" if episode["outcome"] == "success" else str(episode["cause"])
+        index = int(episode["episode_index"])
+        label = dataset.labels[index]
+        group = "success" if label.success else str(episode.get("cause"))
         if group not in groups:
             continue
-        env = dataset.episode(int(episode["episode_index"]))[ENVIRONMENT]
+        env = dataset.episode(index)[ENVIRONMENT]
         other = env[:1, first] if second is None else env[:, second]
         distance = np.linalg.norm(env[:, first] - other, axis=1)
-        last = len(distance) - 1 if group == "success" else int(episode["failure_frame"])
+        frame = label.failure_at(len(distance))  # None for a success: its last frame
+        last = len(distance) - 1 if frame is None else frame
         groups[group].append([distance[max(last - round(s * dataset.fps), 0)] for s in BEFORE_S])
     measure = f"drift of {args.drift}" if args.drift else "distance " + " to ".join(args.distance)
     print(f"{measure}, tolerance {args.tolerance * 100:.1f} cm")

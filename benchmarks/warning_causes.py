@@ -5,7 +5,7 @@ an e-stop whose force rises within a frame, a cup that slides as it is set down,
 time-out. This script re-scores each model's scored episodes (held-out, or validation
 for a ``--split validation`` model) with its own ``risk.json`` (threshold included) and
 prints, per cause, how many failures there were, how many were warned at least 0.5 s
-ahead, and the median lead; and the share of successes warned for longer than 0.5 s.
+ahead, and the median lead; and how many successes were warned for longer than 0.5 s.
 
     python benchmarks/warning_causes.py runs/warn/models/peg_insert runs/warn/models/box_open
 """
@@ -22,7 +22,8 @@ from teleguide.learn import heldout
 from teleguide.learn.metrics import lead_time, longest_warning
 from teleguide.learn.score import load_trained
 
-LEAD_S = 0.5
+LEAD_S = 0.5  # a warning this far ahead counts as warned in time
+FALSE_ALARM_S = 0.5  # a success warned for longer than this was falsely alarmed
 
 
 def by_cause(model_dir: Path) -> tuple[dict[str, list[float]], list[bool]]:
@@ -40,7 +41,7 @@ def by_cause(model_dir: Path) -> tuple[dict[str, list[float]], list[bool]]:
     ):
         smoothed = risk.smooth(values, dataset.fps)
         if failure is None:
-            alarms.append(longest_warning(smoothed, risk.threshold) > LEAD_S * dataset.fps)
+            alarms.append(longest_warning(smoothed, risk.threshold) > FALSE_ALARM_S * dataset.fps)
         else:
             lead = lead_time(smoothed, failure, risk.threshold, dataset.fps)
             leads[causes[int(episode)]].append(lead)
@@ -51,7 +52,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("models", nargs="+", type=Path, help="checkpoint folders")
     args = parser.parse_args()
-    print(f"| model | cause | failures | warned >= {LEAD_S} s ahead | median lead (s) |")
+    print(f"| model | cause | episodes | warned (>= {LEAD_S} s ahead) | median lead (s) |")
     print("|---|---|---|---|---|")
     for model_dir in args.models:
         leads, alarms = by_cause(model_dir)
@@ -60,7 +61,8 @@ def main() -> None:
             median = float(np.median(values))
             print(f"| {model_dir.name} | {cause} | {len(values)} | {ahead} | {median:.2f} |")
         warned = sum(alarms)
-        print(f"| {model_dir.name} | (successes warned) | {len(alarms)} | {warned} | - |")
+        label = f"(successes; warned > {FALSE_ALARM_S} s)"
+        print(f"| {model_dir.name} | {label} | {len(alarms)} | {warned} | - |")
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ def test_a_chattering_press_reads_as_one_load_and_fades_after():
     assert abs(load[40:50].mean() - 10.0) < 1.5
     after = load[49 + round(LOAD_TIME_CONSTANT_S * FPS)] / load[49]
     assert abs(after - np.exp(-1.0)) < 0.05  # one time constant on: 1/e of it left
-    assert np.all(load[:, None] >= 0)
+    assert np.all(load >= 0)
 
 
 def test_nan_or_infinite_contact_reads_as_no_load():

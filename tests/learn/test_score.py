@@ -75,3 +75,22 @@ def test_a_checkpoint_without_its_warning_is_refused_by_file(tiny_model, tmp_pat
     (copy / "risk.json").unlink()
     with pytest.raises(CheckpointError, match=r"model/risk.json"):
         trained.configured_risk()
+
+
+def test_a_checkpoint_from_before_the_fingerprint_loads_and_one_without_its_split_is_refused(
+    tiny_model, tmp_path
+):
+    from teleguide.learn.score import load_trained
+
+    copy = tmp_path / "model"
+    shutil.copytree(tiny_model, copy)
+    config = json.loads((copy / "config.json").read_text())
+    del config["dataset"]["fingerprint"]
+    (copy / "config.json").write_text(json.dumps(config))
+    assert len(load_trained(copy).held) > 0
+    del config["dataset"]["train_episodes"]
+    (copy / "config.json").write_text(json.dumps(config))
+    with pytest.raises(
+        CheckpointError, match=r"does not record the dataset's \['train_episodes'\]"
+    ):
+        load_trained(copy)

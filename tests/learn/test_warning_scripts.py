@@ -11,12 +11,7 @@ from pathlib import Path
 
 
 def test_the_split_false_alarms_add_up_to_the_models_own(tiny_model):
-    path = Path(__file__).parents[2] / "benchmarks" / "warning_retries.py"
-    spec = importlib.util.spec_from_file_location("warning_retries", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    parts = module.breakdown(tiny_model)
+    parts = _script("warning_retries").breakdown(tiny_model)
     warned = sum(w for w, _ in parts.values())
     successes = sum(n for _, n in parts.values())
     metrics = json.loads((tiny_model / "metrics.json").read_text())
@@ -80,3 +75,12 @@ def test_the_failure_geometry_reads_the_object_features_before_the_failure(
     knocked = next(r for r in rows if r.startswith("| peg_knocked_over |"))
     at_failure = knocked.split("|")[3]  # "median cm, beyond" at the failure frame
     assert float(at_failure.split(",")[1]) == 1.0  # the knocked peg is off its start
+
+
+def test_the_bootstrap_refuses_a_split_without_both_outcomes():
+    import numpy as np
+    import pytest
+
+    risks = [np.zeros(50) for _ in range(3)]
+    with pytest.raises(ValueError, match="needs failed and successful episodes"):
+        _script("warning_intervals").bootstrap(risks, 0.5, risks, [None] * 3, 25.0, 25)

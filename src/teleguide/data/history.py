@@ -21,6 +21,7 @@ dataset, so a model trained on them reads the same values when it runs.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -33,7 +34,7 @@ HISTORY_KEYS = (ELAPSED, CONTACT_LOAD)
 LOAD_TIME_CONSTANT_S = 0.3
 
 
-def reads_history(keys: tuple[str, ...] | list[str]) -> bool:
+def reads_history(keys: Sequence[str]) -> bool:
     """Whether an observation made of ``keys`` needs a :class:`History` (a session keeps
     none for a model that reads none, so that its policy tick costs nothing more)."""
     return any(key in HISTORY_KEYS for key in keys)
@@ -43,7 +44,7 @@ class History:
     """One episode's history features, updated once per frame (NumPy only)."""
 
     def __init__(self) -> None:
-        self._start: float | None = None
+        self._start = 0.0
         self._last: float = 0.0
         self._load: np.ndarray | None = None
 
@@ -54,7 +55,7 @@ class History:
         magnitude = np.abs(np.asarray(contact_torque, np.float64))
         if not np.isfinite(magnitude).all():  # a bad reading is no load, not a spike
             magnitude = np.where(np.isfinite(magnitude), magnitude, 0.0)
-        if self._start is None or self._load is None:
+        if self._load is None:  # the first frame
             self._start, self._load = t, magnitude.copy()
         else:
             dt = max(t - self._last, 0.0)

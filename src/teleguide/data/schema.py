@@ -179,7 +179,7 @@ def observation_vector(
     leader: dict[str, np.ndarray],
     follower: dict[str, np.ndarray],
     environment: np.ndarray,
-    keys: tuple[str, ...] | list[str],
+    keys: Sequence[str],
     history: dict[str, np.ndarray] | None = None,
 ) -> np.ndarray:
     """The observation of one instant as the learned model reads it: the features

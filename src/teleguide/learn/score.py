@@ -13,6 +13,7 @@ configured risk and target than the training run's; every risk is reported eithe
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -20,11 +21,13 @@ from typing import Any
 import numpy as np
 
 from teleguide.data.reader import Dataset, load_dataset
+from teleguide.data.schema import ACTION
 from teleguide.data.transitions import Transitions, build_transitions
 from teleguide.errors import CheckpointError
 from teleguide.learn import checkpoint, heldout
 from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import LearnConfig
+from teleguide.learn.export import OLDER_OBSERVATION
 from teleguide.learn.networks import Model
 from teleguide.learn.risk import RISK_FILE, Risk, RiskName
 
@@ -41,15 +44,15 @@ def learn_config(info: dict) -> LearnConfig:
 
 
 def _transitions(
-    info: dict, config: LearnConfig, dataset: Dataset, episodes: list[int] | None
+    info: dict, config: LearnConfig, dataset: Dataset, episodes: Sequence[int] | None
 ) -> Transitions:
     """``episodes`` of ``dataset`` (all with None) as the checkpoint of ``info`` reads them."""
     recorded = info["dataset"]
     return build_transitions(
         dataset,
         config.horizon,
-        observation_keys=recorded["observation_keys"],
-        action_key=recorded["action_key"],
+        observation_keys=recorded.get("observation_keys", OLDER_OBSERVATION),
+        action_key=recorded.get("action_key", ACTION),
         episodes=episodes,
     )
 
@@ -70,7 +73,7 @@ class Trained:
     fit: Transitions
     held: Transitions
 
-    def transitions(self, dataset: Dataset, episodes: list[int] | None) -> Transitions:
+    def transitions(self, dataset: Dataset, episodes: Sequence[int] | None) -> Transitions:
         """``episodes`` of ``dataset`` (all with None) as this model reads them."""
         return _transitions(self.info, self.config, dataset, episodes)
 
@@ -88,16 +91,23 @@ class Trained:
 
 def load_trained(model_dir: Path | str) -> Trained:
     """The checkpoint at ``model_dir`` in eval mode, with its episodes; refused, naming
-    the folder, when its dataset no longer holds what it was trained on."""
+    the folder, when its dataset no longer holds what it was trained on (checkpoints
+    from before the training fingerprint are taken as they are)."""
     model_dir = Path(model_dir)
     model, info, calibration = checkpoint.load(model_dir)
     model.eval()
     config = learn_config(info)
-    recorded = info["dataset"]
+    recorded = info.get("dataset", {})
+    missing = [k for k in ("root", "train_episodes", "heldout_episodes") if k not in recorded]
+    if missing:
+        raise CheckpointError(
+            f"{model_dir}: its config.json does not record the dataset's {missing}; "
+            "train it again with this version to score it"
+        )
     dataset = load_dataset(recorded["root"], labels=recorded.get("labels"))
     train = _transitions(info, config, dataset, recorded["train_episodes"])
     seen = checkpoint.fingerprint([train.observations, train.actions])
-    if seen != recorded["fingerprint"]:
+    if seen != recorded.get("fingerprint", seen):
         raise CheckpointError(
             f"{model_dir}: its training episodes in {recorded['root']} are not what it was "
             "trained on (the dataset changed); its warning cannot be refitted"
