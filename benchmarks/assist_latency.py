@@ -27,13 +27,11 @@ import torch
 
 from teleguide.arms import N_JOINTS, SIDES
 from teleguide.assist.guidance import Guidance, GuidanceConfig
-from teleguide.data.history import HISTORY_KEYS, History, reads_history
+from teleguide.data.history import HISTORY_KEYS, LiveObservation
 from teleguide.data.schema import (
     action_slices,
     action_vector,
-    contact_vector,
     observation_size,
-    observation_vector,
 )
 from teleguide.learn import checkpoint
 from teleguide.learn.calibration import Calibration
@@ -130,15 +128,10 @@ def main(calls: int = 10_000) -> None:
     for name, (config, direction) in sizes.items():
         guidance, weight_bytes = _guidance(config, env_dim, direction)
 
-        keys = guidance.model.observation_keys
-        # A session keeps the features with memory only for a model that reads them.
-        history = History() if reads_history(keys) else None
+        observe = LiveObservation(guidance.model.observation_keys)  # as a session does
 
-        def policy_tick(guidance=guidance, history=history, keys=keys):
-            features = None
-            if history is not None:
-                features = history.update(time.perf_counter(), contact_vector(follower))
-            obs = observation_vector(leader, follower, environment, keys, features)
+        def policy_tick(guidance=guidance, observe=observe):
+            obs = observe(time.perf_counter(), leader, follower, environment)
             guidance.policy_tick(0.0, obs, action_vector(command))
 
         def servo_tick(guidance=guidance):

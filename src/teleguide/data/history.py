@@ -14,8 +14,9 @@ Two failures a single frame hides:
   time constant of :data:`LOAD_TIME_CONSTANT_S`: a press that lasts reads as one.
 
 Both are computed, by one recursion (:class:`History`), frame by frame in a live session
-and from the recorded ``timestamp`` and ``observation.contact_torque`` columns of a
-dataset, so a model trained on them reads the same values when it runs.
+(:class:`LiveObservation`) and from the recorded ``timestamp`` and
+``observation.contact_torque`` columns of a dataset, so a model trained on them reads the
+same values when it runs.
 """
 
 from __future__ import annotations
@@ -25,7 +26,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from teleguide.data.schema import CONTACT, CONTACT_LOAD, ELAPSED
+from teleguide.data.schema import (
+    CONTACT,
+    CONTACT_LOAD,
+    ELAPSED,
+    contact_vector,
+    observation_vector,
+)
 from teleguide.errors import DatasetError
 
 HISTORY_KEYS = (ELAPSED, CONTACT_LOAD)
@@ -34,18 +41,12 @@ HISTORY_KEYS = (ELAPSED, CONTACT_LOAD)
 LOAD_TIME_CONSTANT_S = 0.3
 
 
-def reads_history(keys: Sequence[str]) -> bool:
-    """Whether an observation made of ``keys`` needs a :class:`History` (a session keeps
-    none for a model that reads none, so that its policy tick costs nothing more)."""
-    return any(key in HISTORY_KEYS for key in keys)
-
-
 class History:
     """One episode's history features, updated once per frame (NumPy only)."""
 
     def __init__(self) -> None:
         self._start = 0.0
-        self._last: float = 0.0
+        self._last = 0.0
         self._load: np.ndarray | None = None
 
     def update(self, t: float, contact_torque: np.ndarray) -> dict[str, np.ndarray]:
@@ -63,6 +64,30 @@ class History:
             self._load = self._load + alpha * (magnitude - self._load)
         self._last = t
         return {ELAPSED: np.array([t - self._start]), CONTACT_LOAD: self._load.copy()}
+
+
+class LiveObservation:
+    """A learned model's observation, frame by frame in a live session: the features
+    ``keys`` side by side (:func:`teleguide.data.schema.observation_vector`), with a
+    :class:`History` kept only when ``keys`` name a feature with memory, so that a model
+    that reads none costs its policy tick nothing more."""
+
+    def __init__(self, keys: Sequence[str]) -> None:
+        self.keys = tuple(keys)
+        self._history = History() if any(k in HISTORY_KEYS for k in self.keys) else None
+
+    def __call__(
+        self,
+        t: float,
+        leader: dict[str, np.ndarray],
+        follower: dict[str, np.ndarray],
+        environment: np.ndarray,
+    ) -> np.ndarray:
+        """The observation of the frame recorded at ``t`` (frames in time order)."""
+        history = None
+        if self._history is not None:
+            history = self._history.update(t, contact_vector(follower))
+        return observation_vector(leader, follower, environment, self.keys, history)
 
 
 def history_columns(frames: dict[str, np.ndarray], where: str) -> dict[str, np.ndarray]:

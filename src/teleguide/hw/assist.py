@@ -15,15 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from teleguide.assist.model import AssistModel
-from teleguide.data.history import History, reads_history
+from teleguide.data.history import LiveObservation
 from teleguide.data.schema import (
     CONTACT,
     ENVIRONMENT,
     STATE,
     action_vector,
     check_model_fits,
-    contact_vector,
-    observation_vector,
 )
 from teleguide.errors import ConfigError
 from teleguide.learn.export import NumpyModel
@@ -62,16 +60,12 @@ class PolicyTick:
     def __init__(self, guided: Guided, keys: tuple[str, ...]) -> None:
         self.guided, self.keys = guided, keys
         self._previous: Frame | None = None
-        # The observation's features with memory, if the model reads them.
-        self.history = History() if reads_history(keys) else None
+        self._observe = LiveObservation(keys)
         self.ticks = 0
 
     def __call__(self, frame: Frame) -> bool:
         last = self._previous or frame
-        history = None
-        if self.history is not None:
-            history = self.history.update(frame.t, contact_vector(frame.follower))
-        obs = observation_vector(frame.leader, frame.follower, NO_POSES, self.keys, history)
+        obs = self._observe(frame.t, frame.leader, frame.follower, NO_POSES)
         self.guided.policy_tick(frame.t, obs, action_vector(last.command))
         self._previous = frame
         self.ticks += 1

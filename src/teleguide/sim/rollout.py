@@ -20,7 +20,7 @@ from teleguide.arms import SIDES
 from teleguide.assist.guidance import Guidance, GuidanceConfig
 from teleguide.assist.model import AssistModel
 from teleguide.data.columns import stack_frames
-from teleguide.data.history import History, reads_history
+from teleguide.data.history import LiveObservation
 from teleguide.data.schema import (
     ASSIST_FEATURES,
     ENVIRONMENT,
@@ -28,8 +28,6 @@ from teleguide.data.schema import (
     action_slices,
     action_vector,
     check_model_fits,
-    contact_vector,
-    observation_vector,
 )
 from teleguide.errors import ConfigError
 from teleguide.learn.export import NumpyModel
@@ -129,9 +127,9 @@ class EpisodeRun:
         self.session = _session(platform, spec, vr, rngs["device"], model, guidance)
         self.guided = self.session.method if isinstance(self.session.method, Guided) else None
         # What the model's observation is made of (without a model, guidance ignores it).
-        self._observed = model.observation_keys if model is not None else (STATE, ENVIRONMENT)
-        # The observation's features with memory, frame by frame, if the model reads them.
-        self.history = History() if reads_history(self._observed) else None
+        self._observe = LiveObservation(
+            model.observation_keys if model is not None else (STATE, ENVIRONMENT)
+        )
         if exploration.std > 0:
             config = replace(exploration, servo_dt=platform.dt)
             self.session.method = Exploring(self.session.method, config, rngs["explore"])
@@ -211,12 +209,7 @@ class EpisodeRun:
             frames = self.session.frames
             last = frames[-2] if len(frames) > 1 else frame
             environment = self.features[-1]
-            history = None
-            if self.history is not None:
-                history = self.history.update(frame.t, contact_vector(frame.follower))
-            obs = observation_vector(
-                frame.leader, frame.follower, environment, self._observed, history
-            )
+            obs = self._observe(frame.t, frame.leader, frame.follower, environment)
             out = self.guided.policy_tick(frame.t, obs, action_vector(last.command))
             tau = self.guided.guidance.tau
             values = (
