@@ -68,26 +68,37 @@ def test_a_model_of_another_task_is_refused_by_name(tiny_model):
         run_episode("cup_handover", "ours", "novice", 3, model=tiny_model)
 
 
-def test_the_assistance_reads_the_observation_the_model_was_trained_on(tiny_model):
-    """Online, each policy tick's observation is the dataset row of that frame: the
-    model's features (contact torques included) side by side, as recorded."""
-    import json
-
+def _seen_and_recorded(model, keys) -> tuple[np.ndarray, np.ndarray]:
+    """Each policy tick's observation in an expert peg episode with ``model``, and the
+    same frames as training reads them from the recording (the features with memory
+    computed from its columns)."""
+    from teleguide.data.history import HISTORY_KEYS, history_columns
     from teleguide.sim.episode import episode_frames
 
-    keys = json.loads((tiny_model / "config.json").read_text())["dataset"]["observation_keys"]
-    assert "observation.contact_torque" in keys  # the default observation
     seen: list[np.ndarray] = []
 
     def watch(run):
         tick = run.guided.policy_tick
         run.guided.policy_tick = lambda t, obs, a: seen.append(obs.copy()) or tick(t, obs, a)
 
-    episode = run_episode("peg_insert", "ours", "expert", 4, model=tiny_model, setup=watch)
+    episode = run_episode("peg_insert", "ours", "expert", 4, model=model, setup=watch)
     rows = episode_frames(episode)
-    recorded = np.concatenate([rows[k] for k in keys], axis=1)
+    if any(k in HISTORY_KEYS for k in keys):
+        rows = {**rows, **history_columns(rows, "the live episode")}
+    recorded = np.concatenate([rows[k].reshape(len(rows[k]), -1) for k in keys], axis=1)
+    return np.array(seen), recorded
+
+
+def test_the_assistance_reads_the_observation_the_model_was_trained_on(tiny_model):
+    """Online, each policy tick's observation is the dataset row of that frame: the
+    model's features (contact torques included) side by side, as recorded."""
+    import json
+
+    keys = json.loads((tiny_model / "config.json").read_text())["dataset"]["observation_keys"]
+    assert "observation.contact_torque" in keys  # the default observation
+    seen, recorded = _seen_and_recorded(tiny_model, keys)
     assert len(seen) == len(recorded) > 10
-    np.testing.assert_allclose(np.array(seen), recorded, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(seen, recorded, rtol=1e-6, atol=1e-6)
 
 
 def test_the_features_with_memory_read_online_as_the_dataset_gives_them(
@@ -95,9 +106,7 @@ def test_the_features_with_memory_read_online_as_the_dataset_gives_them(
 ):
     """A model that reads the elapsed time and the contact load sees, at every policy
     tick, the values training computes from the recorded episode."""
-    from teleguide.data.history import history_columns
     from teleguide.learn.train import train
-    from teleguide.sim.episode import episode_frames
 
     keys = (
         "observation.state",
@@ -106,25 +115,12 @@ def test_the_features_with_memory_read_online_as_the_dataset_gives_them(
         "observation.elapsed",
         "observation.contact_load",
     )
-    train(
-        collected,
-        tmp_path,
-        tiny_learn(steps=4, save_every=4, observation_keys=keys),
-        progress=False,
-    )
-    seen: list[np.ndarray] = []
-
-    def watch(run):
-        tick = run.guided.policy_tick
-        run.guided.policy_tick = lambda t, obs, a: seen.append(obs.copy()) or tick(t, obs, a)
-
-    episode = run_episode("peg_insert", "ours", "expert", 4, model=tmp_path, setup=watch)
-    rows = episode_frames(episode)
-    rows = {**rows, **history_columns(rows, "the live episode")}
-    recorded = np.concatenate([rows[k].reshape(len(rows[k]), -1) for k in keys], axis=1)
+    config = tiny_learn(steps=4, save_every=4, observation_keys=keys)
+    train(collected, tmp_path, config, progress=False)
+    seen, recorded = _seen_and_recorded(tmp_path, keys)
     assert len(seen) == len(recorded) > 10
-    assert np.array(seen)[:, -15].max() > 1.0  # the elapsed seconds are there
-    np.testing.assert_allclose(np.array(seen), recorded, rtol=1e-5, atol=1e-5)
+    assert seen[:, -15].max() > 1.0  # the elapsed seconds are there
+    np.testing.assert_allclose(seen, recorded, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("law", ["correction", "anisotropic"])
