@@ -167,3 +167,26 @@ def test_a_source_knocked_over_spills_its_water_by_physics():
         causes.add(task.evaluate(model, data).failure)
     assert "source_knocked_over" in causes
     assert task.water(model, data)["spilled"] > 0.5  # it ran out onto the table
+
+
+def test_water_nothing_touches_sleeps_and_wakes_when_its_glass_is_shoved():
+    """Island sleeping is a saving, not a change of physics: a heap nobody touches is
+    frozen within a second, and a shove at the glass wakes it and the water runs out."""
+    task, model, data = _world(seed=2)
+    drops, source = _drops(model), model.body("source").id
+    assert model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP
+    for _ in range(500):
+        mujoco.mj_step(model, data)
+    assert data.body_awake[drops].sum() == 0 and data.body_awake[source] == 0
+    rim = np.array([0.0, 0.0, SOURCE.height])
+    for i in range(1500):
+        data.qfrc_applied[:] = 0.0
+        if i < 40:
+            mujoco.mj_applyFT(
+                model, data, np.array([0.0, 8.0, 0.0]), np.zeros(3),
+                data.xpos[source] + rim, source, data.qfrc_applied,
+            )  # fmt: skip
+        mujoco.mj_step(model, data)
+        if i == 0:
+            assert data.body_awake[drops].all()
+    assert task.water(model, data)["spilled"] > 0.5

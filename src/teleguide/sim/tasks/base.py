@@ -25,6 +25,20 @@ DOWN_Y = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])
 DOWN_X = np.array([[0, 1.0, 0], [1.0, 0, 0], [0, 0, -1.0]])
 
 
+# Sleeping islands (MuJoCo's): a tree slower than this (MuJoCo's velocity measure) for a
+# while is frozen until something awake touches it. Particles nothing touches (a heap of
+# grain or water standing in its vessel, water spilled on the table) cost nothing then;
+# whatever is in a held vessel or a held spoon is in the arm's island, which never
+# sleeps, so what is being handled stays awake.
+SLEEP_TOLERANCE = 0.01
+
+
+def sleeping(spec: mujoco.MjSpec) -> None:
+    """Let resting islands sleep (see :data:`SLEEP_TOLERANCE`)."""
+    spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
+    spec.option.sleep_tolerance = SLEEP_TOLERANCE
+
+
 @dataclass(frozen=True)
 class TaskState:
     """What the monitor needs each check: task-specific verdicts of this instant."""

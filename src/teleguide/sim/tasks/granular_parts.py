@@ -14,7 +14,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from teleguide.sim.tasks.base import OBJECT_CONAFFINITY, OBJECT_CONTYPE, add_part
+from teleguide.sim.tasks.base import OBJECT_CONAFFINITY, OBJECT_CONTYPE, add_part, sleeping
 
 # --- the spoon (spoon frame: origin under the base's centre, x to the tip, z up) ------
 BASE = (0.026, 0.018, 0.0005)  # half sizes of the flat 1 mm base: 52 x 36 mm
@@ -261,19 +261,6 @@ def add_grains(spec: mujoco.MjSpec, granule: Granule, origin) -> None:
             solref=[0.004, 1.0],
             solmix=100.0,
         )
-
-
-# Sleeping islands (MuJoCo's): a tree slower than this (MuJoCo's velocity measure) for a
-# while is frozen until something awake touches it. A pile of grain nothing touches
-# costs nothing then; grain on a held spoon or in a held bowl is in the arm's island,
-# which never sleeps, so whatever is being handled stays awake.
-SLEEP_TOLERANCE = 0.01
-
-
-def sleeping(spec: mujoco.MjSpec) -> None:
-    """Let resting islands sleep (see :data:`SLEEP_TOLERANCE`)."""
-    spec.option.enableflags |= mujoco.mjtEnableBit.mjENBL_SLEEP
-    spec.option.sleep_tolerance = SLEEP_TOLERANCE
 
 
 def scene_options(spec: mujoco.MjSpec) -> None:

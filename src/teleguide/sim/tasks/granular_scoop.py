@@ -80,6 +80,7 @@ from teleguide.sim.tasks.base import (
     gripper_mask,
     held_bodies,
     set_free_pose,
+    sleeping,
     tilt,
 )
 from teleguide.sim.tasks.granular_parts import (
@@ -101,7 +102,6 @@ from teleguide.sim.tasks.granular_parts import (
     add_spoon,
     rest_bar_centre,
     settled_pile,
-    sleeping,
     strip_point,
 )
 

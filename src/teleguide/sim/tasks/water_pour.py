@@ -19,6 +19,8 @@ The glasses and the water (assumptions where no source is named):
 - Water: 100 ml as 30 particles of 3.33 ml and 3.33 g each, spheres of 7.3 mm radius
   (settled in the source they stand as deep as 104 ml would); see
   :mod:`teleguide.sim.tasks.water` for what they model and what they do not.
+- Sleep: MuJoCo's island sleeping is on in this task's world (tolerance 0.01, as the
+  scoops'), so water at rest that nothing touches costs nothing.
 - Walls: twelve 4 mm boxes per glass, which the water meets, under one smooth cylinder
   skin that the arms meet (fewer contacts; a collision bit reserved in ``sim/scene``).
 - Friction: glass on the (wooden or laminate) table 0.4, by the floor disc's contact
@@ -60,6 +62,7 @@ from teleguide.sim.tasks.base import (
     held_bodies,
     set_free_pose,
     site_positions,
+    sleeping,
     tilt,
 )
 from teleguide.sim.tasks.water import CupShape, add_cup, add_particles, settled_heap
@@ -153,6 +156,9 @@ class WaterPour(Task):
 
     def add_objects(self, spec: mujoco.MjSpec, scene: SceneConfig) -> None:
         """Two hollow glasses, grip sites, and the water (in the source once placed)."""
+        # Water standing in a glass nobody holds, or spilled and come to rest, sleeps: the
+        # pour collected at 4.8x real time with every particle awake, 5.6x with this.
+        sleeping(spec)
         h = scene.table_height
         clear = [0.85, 0.9, 0.92, 0.6]
         source = add_cup(spec, "source", [*SOURCE_XY, h], SOURCE, GLASS, GLASS_ON_TABLE, clear)
