@@ -34,6 +34,22 @@ def _place_drops(model, data, positions) -> None:
     mujoco.mj_forward(model, data)
 
 
+def _shoved_source(model, data, steps: int = 1500):
+    """Step the world with a sideways shove at the source's rim for the first 80 ms, as a
+    hand sweeping into it would give; yields each step's index once it is taken."""
+    source = model.body("source").id
+    rim = np.array([0.0, 0.0, SOURCE.height])
+    for i in range(steps):
+        data.qfrc_applied[:] = 0.0
+        if i < 40:
+            mujoco.mj_applyFT(
+                model, data, np.array([0.0, 8.0, 0.0]), np.zeros(3),
+                data.xpos[source] + rim, source, data.qfrc_applied,
+            )  # fmt: skip
+        mujoco.mj_step(model, data)
+        yield i
+
+
 def test_the_glasses_and_the_water_have_realistic_sizes_and_masses():
     _, model, _ = _world()
     assert 0.19e-3 <= SOURCE.capacity <= 0.26e-3  # m^3: a 200 ml cup, brimful 244 ml
@@ -152,18 +168,8 @@ def test_a_source_knocked_over_spills_its_water_by_physics():
     """Tip the full source over by hand (no gripper near it) and let MuJoCo run: the
     water runs out onto the table, and the task says why it failed."""
     task, model, data = _world(seed=3)
-    source = model.body("source").id
-    # A sideways shove at its rim for 80 ms, as a hand sweeping into it would give.
-    rim = np.array([0.0, 0.0, SOURCE.height])
     causes = set()
-    for i in range(1500):
-        data.qfrc_applied[:] = 0.0
-        if i < 40:
-            mujoco.mj_applyFT(
-                model, data, np.array([0.0, 8.0, 0.0]), np.zeros(3),
-                data.xpos[source] + rim, source, data.qfrc_applied,
-            )  # fmt: skip
-        mujoco.mj_step(model, data)
+    for _ in _shoved_source(model, data):
         causes.add(task.evaluate(model, data).failure)
     assert "source_knocked_over" in causes
     assert task.water(model, data)["spilled"] > 0.5  # it ran out onto the table
@@ -178,15 +184,7 @@ def test_water_nothing_touches_sleeps_and_wakes_when_its_glass_is_shoved():
     for _ in range(500):
         mujoco.mj_step(model, data)
     assert data.body_awake[drops].sum() == 0 and data.body_awake[source] == 0
-    rim = np.array([0.0, 0.0, SOURCE.height])
-    for i in range(1500):
-        data.qfrc_applied[:] = 0.0
-        if i < 40:
-            mujoco.mj_applyFT(
-                model, data, np.array([0.0, 8.0, 0.0]), np.zeros(3),
-                data.xpos[source] + rim, source, data.qfrc_applied,
-            )  # fmt: skip
-        mujoco.mj_step(model, data)
+    for i in _shoved_source(model, data):
         if i == 0:
             assert data.body_awake[drops].all()
     assert task.water(model, data)["spilled"] > 0.5
