@@ -1,11 +1,12 @@
 """Where a task's physics step goes: MuJoCo's own timers over whole episodes.
 
 Runs episodes of one task (one core, no rendering) and prints, per episode, the wall
-time against the simulated time, and the follower world's mean microseconds per
-``mj_step`` in MuJoCo's pipeline stages (collision, constraint assembly, projection for
-the noslip pass, the constraint solve), with the constraint rows at the end. The
-leader world and the Python around it are the difference between the episode's wall
-time and the follower's steps. The last line reads ``mean step: <us> us``.
+time of its stepping (from the built worlds to the outcome) against the simulated time,
+and the follower world's mean microseconds per ``mj_step`` in MuJoCo's pipeline stages
+(collision, constraint assembly, projection for the noslip pass, the constraint solve),
+with the constraint rows at the end. The leader world and the Python around it are the
+difference between the episode's wall time and the follower's steps. The last line
+reads ``mean step: <us> us``.
 
     python benchmarks/step_cost.py --task water_pour --seeds 0 2
 """
@@ -37,9 +38,16 @@ def step_cost(task: str, method: str, skill: str, seed: int) -> dict[str, float 
     """One episode's outcome, simulated and wall seconds, and the follower world's mean
     microseconds per step, whole (``step``) and by stage, and its rows at the end."""
     runs: list[EpisodeRun] = []
-    start = time.perf_counter()
-    episode = run_episode(task, method, skill, seed, setup=runs.append)
-    wall = time.perf_counter() - start
+    started: list[float] = []
+
+    def setup(run: EpisodeRun) -> None:
+        # The clock starts once the worlds are built: compiling them (and a task's
+        # once-per-process settling of its particles) is not the episode's stepping.
+        runs.append(run)
+        started.append(time.perf_counter())
+
+    episode = run_episode(task, method, skill, seed, setup=setup)
+    wall = time.perf_counter() - started[-1]
     model, data = runs[-1].platform.model, runs[-1].platform.data
     steps = max(data.timer[T.mjTIMER_STEP].number, 1)
     cost: dict[str, float | str] = {

@@ -176,8 +176,8 @@ def test_a_source_knocked_over_spills_its_water_by_physics():
 
 
 def test_water_nothing_touches_sleeps_and_wakes_when_its_glass_is_shoved():
-    """Island sleeping is a saving, not a change of physics: a heap nobody touches is
-    frozen within a second, and a shove at the glass wakes it and the water runs out."""
+    """Island sleeping holds still only what is at rest: a heap nobody touches is frozen
+    within a second, and a shove at the glass wakes it and the water runs out."""
     task, model, data = _world(seed=2)
     drops, source = _drops(model), model.body("source").id
     assert model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP
