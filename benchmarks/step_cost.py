@@ -37,18 +37,17 @@ STAGES = {
 def step_cost(task: str, method: str, skill: str, seed: int) -> dict[str, float | str]:
     """One episode's outcome, simulated and wall seconds, and the follower world's mean
     microseconds per step, whole (``step``) and by stage, and its rows at the end."""
-    runs: list[EpisodeRun] = []
-    started: list[float] = []
+    built: list[tuple[EpisodeRun, float]] = []
 
     def setup(run: EpisodeRun) -> None:
         # The clock starts once the worlds are built: compiling them (and a task's
         # once-per-process settling of its particles) is not the episode's stepping.
-        runs.append(run)
-        started.append(time.perf_counter())
+        built.append((run, time.perf_counter()))
 
     episode = run_episode(task, method, skill, seed, setup=setup)
-    wall = time.perf_counter() - started[-1]
-    model, data = runs[-1].platform.model, runs[-1].platform.data
+    run, started = built[0]
+    wall = time.perf_counter() - started
+    model, data = run.platform.model, run.platform.data
     steps = max(data.timer[T.mjTIMER_STEP].number, 1)
     cost: dict[str, float | str] = {
         "outcome": episode.outcome.cause or "success",

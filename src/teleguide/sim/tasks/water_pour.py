@@ -157,7 +157,7 @@ class WaterPour(Task):
     def add_objects(self, spec: mujoco.MjSpec, scene: SceneConfig) -> None:
         """Two hollow glasses, grip sites, and the water (in the source once placed)."""
         # Water standing in a glass nobody holds, or spilled and come to rest, sleeps: the
-        # pour collected at 4.8x real time with every particle awake, 5.6x with this.
+        # pour collects 1.04-1.26 times as fast with this, run by run (docs/tasks.md).
         sleeping(spec)
         h = scene.table_height
         clear = [0.85, 0.9, 0.92, 0.6]
