@@ -5,9 +5,10 @@ features, the actor and both critics from the NumPy export (the default network 
 :class:`LearnConfig`), the score's normalisation, the intensity and the leader reference
 mapping. The servo tick is the impedance law with its filter and limits. 10k calls each;
 goals p99 <= 150 us (policy) and <= 15 us (servo). The policy tick is also timed with
-3x256 networks, with the actor's direction and with the chunk direction (the chunk
-critic ranking the operator's command, the prior's mean and 16 draws) beside the default
-(the prior's mean), side by side. The last two lines read ``policy tick p99 us:
+3x256 networks, with the actor's direction, with the chunk direction (the chunk critic
+ranking the operator's command, the prior's mean and 16 draws) and with the value-gradient
+direction (twelve displaced states, on ``peg_insert``'s object features) beside the
+default (the prior's mean), side by side. The last two lines read ``policy tick p99 us:
 <n>`` and ``servo tick p99 us: <n>``, for the default networks.
 """
 
@@ -27,6 +28,7 @@ import torch
 
 from teleguide.arms import N_JOINTS, SIDES
 from teleguide.assist.guidance import Guidance, GuidanceConfig
+from teleguide.assist.model import AssistModel
 from teleguide.data.history import HISTORY_KEYS, LiveObservation
 from teleguide.data.schema import (
     action_slices,
@@ -38,6 +40,10 @@ from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.export import NumpyModel
 from teleguide.learn.networks import Model
+from teleguide.sim.rollout import with_direction
+from teleguide.sim.tasks import get_task
+
+GRADIENT_TASK = "peg_insert"  # the value_gradient row's task: its object features
 
 
 def _guidance(config: LearnConfig, env_dim: int, direction: str) -> tuple[Guidance, int]:
@@ -67,11 +73,12 @@ def _guidance(config: LearnConfig, env_dim: int, direction: str) -> tuple[Guidan
             Calibration(-10.0, 10.0, 0.5),
         )
         bundle = NumpyModel.load(tmp)
+    guidance_config = GuidanceConfig(direction=direction)  # type: ignore[arg-type]
+    assisting: AssistModel = bundle
+    if direction == "value_gradient":  # on the peg task's object features
+        assisting = with_direction(bundle, get_task(GRADIENT_TASK), guidance_config)
     guidance = Guidance(
-        bundle,
-        GuidanceConfig(direction=direction),  # type: ignore[arg-type]
-        action_slices(),
-        {s: np.ones(N_JOINTS) for s in SIDES},
+        assisting, guidance_config, action_slices(), {s: np.ones(N_JOINTS) for s in SIDES}
     )
     return guidance, 4 * sum(p.numel() for p in model.parameters())
 
@@ -92,7 +99,6 @@ def _time(calls: int, *ticks) -> list[np.ndarray]:
 
 
 def main(calls: int = 10_000) -> None:
-    env_dim = 14
     default = LearnConfig()
     rng = np.random.default_rng(0)
     leader = {
@@ -110,27 +116,32 @@ def main(calls: int = 10_000) -> None:
         for s in SIDES
         for k, n in (("joint.vel", 7), ("gripper.pos", 1))
     }
-    environment = rng.normal(size=env_dim)
+    gradient_dim = len(get_task(GRADIENT_TASK).feature_names())
     dq = {s: rng.normal(size=7) * 0.1 for s in SIDES}
     ticks = {}
-    # name -> (network size, direction); "default" is GuidanceConfig()'s direction.
+    # name -> (network size, direction, object features); "default" is GuidanceConfig()'s
+    # direction.
     sizes = {
-        "default": (default, GuidanceConfig().direction),
-        "chunk": (default, "chunk"),
-        "actor": (LearnConfig(chunk_frames=0), "actor"),
-        "3x256": (LearnConfig(hidden=256, depth=3, chunk_frames=0), "actor"),
+        "default": (default, GuidanceConfig().direction, 14),
+        "chunk": (default, "chunk", 14),
+        "actor": (LearnConfig(chunk_frames=0), "actor", 14),
+        "3x256": (LearnConfig(hidden=256, depth=3, chunk_frames=0), "actor", 14),
         # The default observation and the features with memory, updated at every tick.
         "memory": (
             replace(default, observation_keys=(*default.observation_keys, *HISTORY_KEYS)),
             GuidanceConfig().direction,
+            14,
         ),
+        # Twelve displaced states through both critics, and two Jacobians, per tick.
+        "value_gradient": (LearnConfig(chunk_frames=0), "value_gradient", gradient_dim),
     }
-    for name, (config, direction) in sizes.items():
+    for name, (config, direction, env_dim) in sizes.items():
         guidance, weight_bytes = _guidance(config, env_dim, direction)
+        environment = rng.normal(size=env_dim)
 
         observe = LiveObservation(guidance.model.observation_keys)  # as a session does
 
-        def policy_tick(guidance=guidance, observe=observe):
+        def policy_tick(guidance=guidance, observe=observe, environment=environment):
             obs = observe(time.perf_counter(), leader, follower, environment)
             guidance.policy_tick(0.0, obs, action_vector(command))
 
@@ -164,6 +175,7 @@ def main(calls: int = 10_000) -> None:
     draws = default.chunk_candidates
     print(f"policy tick p99, chunk direction ({draws} draws): {p99['chunk']:.1f} us")
     print(f"policy tick p99, with the features with memory: {p99['memory']:.1f} us")
+    print(f"policy tick p99, value_gradient direction: {p99['value_gradient']:.1f} us")
     print("goals: policy tick p99 <= 150 us, servo tick p99 <= 15 us")
     print(f"policy tick p99 us: {p99['default']:.1f}")
     print(f"servo tick p99 us: {np.percentile(servo * 1e6, 99):.1f}")

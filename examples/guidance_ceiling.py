@@ -1,14 +1,14 @@
-"""How much could the guidance help if its direction were right? (peg over the hole, cup
-over its target)
+"""How much could the guidance help if its direction were right? (the ceiling)
 
-Runs ``factr`` and ``ours`` on validation operators. Here ``ours`` keeps the trained critic's
-intensity but takes its direction from an actor that knows the goal: the operator's own
-command plus a lateral correction toward the true goal, proportional to the offset and
-capped. With gain 0 the guidance only renders the operator's own command back; the gap
-between gain 0 and a gain above it is what a perfect actor could add, at each velocity
-gain ``K_max`` of the rendering. A learned actor can only do worse.
+Runs ``factr`` and ``ours`` on the same validation operators. Here ``ours`` takes its
+direction from the goal-knowing oracle (``teleguide.diagnostics.oracle``: the part steered
+toward its goal, held back while misaligned over it) and keeps the trained model's critic
+and warning for the intensity. Each configuration is a law x ``K_max`` x intensity
+(``q``: the critic's ``Q~``, the paper's; ``warning``: the fitted warning; ``const``: g fixed
+at 1). A learned direction can only do worse; what it must reach is in the table.
 
-    python examples/guidance_ceiling.py --task peg_insert --model runs/models/peg_insert
+    python examples/guidance_ceiling.py --task peg_insert --model runs/models/peg_insert \
+        --laws anisotropic --k-max 1 5 15 --intensities q const
 """
 
 from __future__ import annotations
@@ -20,149 +20,121 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from teleguide.assist.guidance import GuidanceConfig
-from teleguide.data.schema import action_slices, state_names
-from teleguide.diagnostics.approach import (
-    follower_joints,
-    goal_error,
-    joints_for,
-    lateral_jacobians,
-)
+from teleguide.assist.guidance import GuidanceConfig, Law
+from teleguide.diagnostics.approach import goal_error
+from teleguide.diagnostics.oracle import CAP, GAIN, OracleDirection
+from teleguide.eval.paired import capped_time, mcnemar_one_sided
 from teleguide.learn.export import NumpyModel
-from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.rollout import run_episode
-from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
 
 
 @dataclass(frozen=True)
 class Args:
-    """Which critic, which gains, and the goal-seeking actor's correction."""
+    """Which critic, which laws, gains and intensities, and the oracle's correction."""
 
     task: str  # peg_insert or cup_handover
-    model: Path  # checkpoint directory: its critic sets the intensity
+    model: Path  # checkpoint directory: its critic and warning set the intensity
     trials: int = 40
     seed: int = 70_000  # validation operators, never the held-out ones
+    laws: tuple[Law, ...] = ("anisotropic",)
     k_max: tuple[float, ...] = (1.0, 15.0)  # Nm s/rad, velocity gains to compare
-    gain: float = 6.0  # 1/s, lateral correction per metre of offset
-    cap: float = 0.03  # m/s, largest correction
+    intensities: tuple[str, ...] = ("const",)  # q, warning or const (g = 1)
+    gain: float = GAIN  # 1/s, lateral correction per metre of offset
+    cap: float = CAP  # m/s, largest correction
     window: float = 0.10  # m above the goal where the correction starts
     floor: float = -0.03  # m, where it stops: 3 cm into the hole, where a peg jams
-    fixed_g: float | None = None  # a constant intensity instead of the critic's
-    tau_g: float | None = None  # the intensity's threshold on Q~; None: the calibrated one
+    hold_back: bool = True  # the oracle's vertical part (False: lateral only)
+    workers: int = 2
 
 
-class GoalSeekingActor:
-    """A trained model's critic, with an actor that knows the goal from the features:
-    ``a = a_tele + J^+ v``, ``v = gain * offset`` capped at ``cap`` (split over the arms
-    that carry the part or the goal)."""
-
-    def __init__(
-        self,
-        model: NumpyModel,
-        task: str,
-        gain: float,
-        cap: float,
-        window: float = 0.10,
-        floor: float = -0.03,
-    ):
-        self.model, self.task, self.gain, self.cap = model, task, gain, cap
-        self.window, self.floor = window, floor
-        self.calibration, self.warning = model.calibration, model.warning
-        self.obs_dim, self.act_dim = model.obs_dim, model.act_dim
-        self.observation_keys = model.observation_keys
-        self.directions = ("actor",)
-        self.kin = ArmKinematics(SceneConfig().follower)
-        self._n_state = len(state_names())
-        self._features = get_task(task).feature_names()
-
-    def correction(self, s: np.ndarray) -> np.ndarray:
-        """Joint-velocity correction (action units) for one raw observation."""
-        out = np.zeros(self.act_dim)
-        features = s[self._n_state : self._n_state + len(self._features)]
-        err = goal_error(self.task, features, self._features, self.window, self.floor)
-        if err is None:
-            return out
-        v = self.gain * err[:2]
-        v *= min(1.0, self.cap / max(float(np.linalg.norm(v)), 1e-12))
-        moving = lateral_jacobians(self.task, self.kin, follower_joints(s[: self._n_state]))
-        for side, step in joints_for(moving, v).items():
-            out[action_slices()[side]] += step
-        return out
-
-    def evaluate(
-        self, s: np.ndarray, a: np.ndarray, failure: bool = True, direction: str = "actor"
-    ):
-        """The critic's score of ``a`` and the goal-seeking action (batch first)."""
-        q, p, _ = self.model.evaluate(s, a, failure)
-        act = np.asarray(a, dtype=np.float64) + np.stack([self.correction(x) for x in s])
-        return q, p, act
+Config = tuple[str, Law, float, str]  # (name, law, K_max, intensity)
 
 
-def trial(job: tuple[Args, str, float, float, int]) -> tuple[str, str, float, float, float]:
-    """One validation trial: (configuration, cause, end time, and over the final approach
-    the mean intensity and the mean of the largest joint's guidance torque in Nm; NaN for
-    factr or when it never got there)."""
-    args, name, k_max, gain, i = job
+def guidance_for(law: Law, k_max: float, intensity: str) -> GuidanceConfig:
+    """The guidance of one configuration (the direction is the oracle's whatever it says)."""
+    if intensity not in ("q", "warning", "const"):
+        raise ValueError(f"intensity must be q, warning or const; got {intensity!r}")
+    fixed = 1.0 if intensity == "const" else None
+    risk = "warning" if intensity == "warning" else "q"
+    return GuidanceConfig(K_max=k_max, law=law, risk=risk, fixed_g=fixed, direction="actor")
+
+
+def trial(job: tuple[Args, Config, int]) -> tuple[str, int, str, float, float, float]:
+    """One validation trial: (configuration, trial, cause, end time, and over the final
+    approach the mean intensity and the mean of the largest joint's guidance torque in
+    Nm; NaN for factr or when it never got there)."""
+    args, (name, law, k_max, intensity), i = job
     skill = "intermediate" if i % 2 == 0 else "novice"
     if name == "factr":
         episode = run_episode(args.task, "factr", skill, args.seed + i)
-        return name, episode.outcome.cause, episode.outcome.time, np.nan, np.nan
+        return name, i, episode.outcome.cause, episode.outcome.time, np.nan, np.nan
     model = NumpyModel.load(args.model)
-    actor = GoalSeekingActor(model, args.task, gain, args.cap, args.window, args.floor)
-    guidance = GuidanceConfig(
-        K_max=k_max, fixed_g=args.fixed_g, tau_g=args.tau_g, direction="actor"
+    oracle = OracleDirection(
+        model, args.task, args.gain, args.cap, args.window, args.floor, args.hold_back
     )
-    episode = run_episode(args.task, "ours", skill, args.seed + i, model=actor, guidance=guidance)
+    guidance = guidance_for(law, k_max, intensity)
+    episode = run_episode(args.task, "ours", skill, args.seed + i, model=oracle, guidance=guidance)
     f, names = episode.frames, get_task(args.task).feature_names()
-    near = [
-        goal_error(args.task, e, names, args.window, args.floor) is not None
-        for e in f["environment_state"]
-    ]
-    near = np.array(near, dtype=bool)
+    near = np.array(
+        [
+            goal_error(args.task, e, names, args.window, args.floor) is not None
+            for e in f["environment_state"]
+        ],
+        dtype=bool,
+    )
+    cause, time = episode.outcome.cause, episode.outcome.time
     if not near.any():
-        return name, episode.outcome.cause, episode.outcome.time, np.nan, np.nan
+        return name, i, cause, time, np.nan, np.nan
     g, torque = f["assist.g"][near], np.abs(f["assist.tau_guide"][near]).max(axis=1)
-    return name, episode.outcome.cause, episode.outcome.time, float(g.mean()), float(torque.mean())
+    return name, i, cause, time, float(g.mean()), float(torque.mean())
+
+
+def configurations(args: Args) -> list[Config]:
+    """factr, then every law x K_max x intensity."""
+    configs: list[Config] = [("factr", "attractor", 0.0, "const")]
+    for law in args.laws:
+        for k in args.k_max:
+            for intensity in args.intensities:
+                configs.append((f"{law}, K_max {k:g}, g {intensity}", law, k, intensity))
+    return configs
 
 
 def main(args: Args) -> None:
     """Run factr and each configuration on the same trials and print the table."""
-    configs = [("factr", 0.0, 0.0)]
-    for k in args.k_max:
-        configs += [(f"K_max {k:g}, gain {g:g}", k, g) for g in (0.0, args.gain)]
-    jobs = [(args, name, k, g, i) for name, k, g in configs for i in range(args.trials)]
-    with Pool(2) as pool:
+    configs = configurations(args)
+    jobs = [(args, c, i) for c in configs for i in range(args.trials)]
+    with Pool(args.workers) as pool:
         results = pool.map(trial, jobs, chunksize=1)
-    intensity = "critic's" if args.fixed_g is None else f"fixed at {args.fixed_g:g}"
-    if args.fixed_g is None and args.tau_g is not None:
-        intensity += f", threshold {args.tau_g:g}"
-    print(f"{args.task}, {args.trials} validation trials from seed {args.seed}, g {intensity}")
-    # Paired: the mean time difference to factr over the trials both completed, which a
-    # mean over successes mixes with which trials succeeded.
+    print(f"{args.task}, {args.trials} validation trials from seed {args.seed}, oracle direction")
     print(
-        "| configuration | success | mean time (s) | paired (s) | g in the approach "
-        "| peak torque there (Nm) | failures |"
+        "| configuration | success | rescued / lost (p) | paired time (s) | restricted mean (s) "
+        "| g in the approach | torque there (Nm) | failures |"
     )
-    print("|---|---|---|---|---|---|---|")
-    done = {
-        i: t
-        for (_, n, _, _, i), (_, c, t, _, _) in zip(jobs, results, strict=True)
-        if n == "factr" and c == "success"
-    }
-    for name, _, _ in configs:
-        rows = [(cause, t) for n, cause, t, _, _ in results if n == name]
-        both = [t - done[i] for i, (c, t) in enumerate(rows) if c == "success" and i in done]
-        paired = f"{np.mean(both):+.2f}" if both else "-"
-        g = [x for n, _, _, x, _ in results if n == name and np.isfinite(x)]
-        torque = [x for n, _, _, _, x in results if n == name and np.isfinite(x)]
-        times = [t for cause, t in rows if cause == "success"]
-        causes = sorted({c for c, _ in rows if c != "success"})
-        failures = ", ".join(f"{c} {sum(r == c for r, _ in rows)}" for c in causes)
-        mean = f"{np.mean(times):.2f}" if times else "-"
-        g_mean = f"{np.mean(g):.2f}" if g else "-"
-        torque_mean = f"{np.mean(torque):.3f}" if torque else "-"
-        cells = [name, f"{len(times)}/{len(rows)}", mean, paired, g_mean, torque_mean, failures]
+    print("|---|---|---|---|---|---|---|---|")
+    by = {c[0]: sorted((r for r in results if r[0] == c[0]), key=lambda r: r[1]) for c in configs}
+    reference = [(r[2] == "success", r[3]) for r in by["factr"]]
+    for name, *_ in configs:
+        rows = by[name]
+        ours = [(r[2] == "success", r[3]) for r in rows]
+        rescued = sum(o and not f for (f, _), (o, _) in zip(reference, ours, strict=True))
+        lost = sum(f and not o for (f, _), (o, _) in zip(reference, ours, strict=True))
+        both = [t - u for (f, u), (o, t) in zip(reference, ours, strict=True) if f and o]
+        rmst = np.mean([capped_time(o, t) for o, t in ours])
+        g = [r[4] for r in rows if np.isfinite(r[4])]
+        torque = [r[5] for r in rows if np.isfinite(r[5])]
+        causes = sorted({r[2] for r in rows if r[2] != "success"})
+        failures = ", ".join(f"{c} {sum(r[2] == c for r in rows)}" for c in causes)
+        cells = [
+            name,
+            f"{sum(s for s, _ in ours)}/{len(rows)}",
+            f"{rescued} / {lost} ({mcnemar_one_sided(rescued, lost):.2g})",
+            f"{np.mean(both):+.2f}" if both else "-",
+            f"{rmst:.2f}",
+            f"{np.mean(g):.2f}" if g else "-",
+            f"{np.mean(torque):.3f}" if torque else "-",
+            failures,
+        ]
         print("| " + " | ".join(cells) + " |")
 
 

@@ -81,6 +81,7 @@ def tiny_learn_config(**changes):
         "batch_size": 64,
         "heldout_fraction": 0.34,
         "chunk_steps": 20,
+        "goal_value_steps": 20,
     }
     return LearnConfig(**{**small, **changes})
 

@@ -13,6 +13,7 @@ from teleguide.eval.paired import (
     HORIZON_S,
     POOLED,
     mcnemar_one_sided,
+    paired_difference,
     paired_rows,
     paired_summary,
     pooled_rows,
@@ -241,7 +242,7 @@ def test_the_report_has_the_paired_entry_section_and_table(tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "## Paired against factr" in report
     assert report.index("## Table I") < report.index("## Paired") < report.index("## Beyond")
-    assert "| peg_insert | ours | 1/2 / 2/2 | 1 / 0 | 0.500 | 20.0 / 16.0 |" in report
+    assert "| peg_insert | ours | 1/2 / 2/2 | 1 / 0 | 0.500 | +0.50 [-0.19, +1.00] | 20.0" in report
     assert "| pooled | vr | 3/4 / 2/4 | 0 / 1 | 1.000 |" in report
     table = (tmp_path / "table.md").read_text()
     assert table.index("| factr |") < table.index("**Paired against factr**")
@@ -264,3 +265,13 @@ def test_without_the_reference_there_is_no_paired_section(tmp_path):
 
 def _refuse(constant):
     raise ValueError(f"results.json holds {constant}, which is not JSON")
+
+
+def test_the_paired_success_difference_and_its_interval():
+    assert paired_difference(0, 0, 0) == (pytest.approx(math.nan, nan_ok=True),) * 3
+    diff, low, high = paired_difference(12, 4, 80)
+    assert diff == pytest.approx(0.1)
+    se = math.sqrt(16 - 64 / 80) / 80
+    assert (low, high) == (pytest.approx(0.1 - 1.96 * se), pytest.approx(0.1 + 1.96 * se))
+    assert paired_difference(0, 0, 40) == (0.0, 0.0, 0.0)  # no discordant pair, no spread
+    assert paired_difference(2, 0, 2)[2] == 1.0  # kept inside [-1, 1]

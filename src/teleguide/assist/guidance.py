@@ -60,8 +60,10 @@ Law = Literal["attractor", "correction", "anisotropic"]
 LAWS: tuple[Law, ...] = get_args(Law)
 RiskSource = Literal["q", "warning", "max"]
 RISK_SOURCES: tuple[RiskSource, ...] = get_args(RiskSource)
-Direction = Literal["actor", "chunk", "prior"]
+Direction = Literal["actor", "chunk", "prior", "value_gradient"]
 DIRECTIONS: tuple[Direction, ...] = get_args(Direction)
+GradientValue = Literal["q", "aux", "goal"]
+GRADIENT_VALUES: tuple[GradientValue, ...] = get_args(GradientValue)
 
 
 @dataclass(frozen=True)
@@ -103,11 +105,29 @@ class GuidanceConfig:
     # Slope of g per unit of logit of the warning above its alarm: g reaches 0.46 at odds
     # e times the alarm's, 0.76 at e^2 (with "warning" or "max").
     kappa_warning: float = 1.0
+    # The "value_gradient" direction (teleguide.learn.value_gradient): the learned value's
+    # gradient along a consistent displacement of each tool, by central differences of
+    # gradient_step (m); the correction moves the tool at up to gradient_cap (m/s), reached
+    # where the value changes by gradient_saturation per metre; the value is the critic's
+    # Q~ at the operator's command ("q"), the failure head's 1 - p^(H) ("aux"), or the goal
+    # value, the success probability of the goal-frame positions alone ("goal";
+    # teleguide.learn.goal_value, trained with LearnConfig.goal_value_steps > 0).
+    gradient_step: float = 0.005
+    gradient_cap: float = 0.03
+    gradient_saturation: float = 10.0
+    gradient_value: GradientValue = "q"
 
     def __post_init__(self) -> None:
         check_name("guidance law", self.law, LAWS)
         check_name("guidance risk", self.risk, RISK_SOURCES)
         check_name("guidance direction", self.direction, DIRECTIONS)
+        check_name("gradient value", self.gradient_value, GRADIENT_VALUES)
+        gradient = (self.gradient_step, self.gradient_cap, self.gradient_saturation)
+        if not all(math.isfinite(x) and x > 0 for x in gradient):
+            raise ConfigError(
+                "GuidanceConfig.gradient_step, gradient_cap and gradient_saturation must be > 0; "
+                f"got {gradient}"
+            )
         if not (math.isfinite(self.kappa_warning) and self.kappa_warning > 0):
             raise ConfigError(f"GuidanceConfig.kappa_warning must be > 0; got {self.kappa_warning}")
         if not 0 <= self.K_min <= self.K_max or self.D_0 < 0:

@@ -8,11 +8,14 @@ mark. Diagnostics use it to ask whether a suggested motion points toward the goa
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
+
 import mujoco
 import numpy as np
 
-from teleguide.data.schema import state_names
-from teleguide.errors import check_name
+from teleguide.data.schema import ENVIRONMENT, STATE, observation_size, state_names
+from teleguide.errors import ConfigError, check_name
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks.peg_insert import SOCKET_H
@@ -65,6 +68,29 @@ def goal_error(
     return err if lifted and near else None
 
 
+@dataclass(frozen=True)
+class Layout:
+    """Where the state and the object features sit in a model's observation."""
+
+    state: slice
+    environment: slice
+    names: tuple[str, ...]  # the object features' names
+
+    @classmethod
+    def of(cls, keys: Sequence[str], names: Sequence[str]) -> Layout:
+        """The layout of an observation made of ``keys`` with object features ``names``."""
+        keys = list(keys)
+        if STATE not in keys or ENVIRONMENT not in keys:
+            raise ConfigError(f"agreement needs {STATE} and {ENVIRONMENT}; the model reads {keys}")
+        start = {k: observation_size(keys[:i], len(names)) for i, k in enumerate(keys)}
+        n_state = observation_size([STATE], len(names))
+        return cls(
+            slice(start[STATE], start[STATE] + n_state),
+            slice(start[ENVIRONMENT], start[ENVIRONMENT] + len(names)),
+            tuple(names),
+        )
+
+
 Moving = list[tuple[int, np.ndarray, str]]  # (sign, horizontal tool Jacobian, side)
 
 _NAMES = state_names()
@@ -87,7 +113,10 @@ def lateral_jacobians(task: str, kin: ArmKinematics, joint_pos: dict[str, np.nda
 def lateral_velocity(moving: Moving, joint_velocity: dict[str, np.ndarray]) -> np.ndarray:
     """The part's horizontal velocity relative to its goal (m/s), from each arm's joint
     velocities."""
-    return sum(sign * jacobian @ joint_velocity[side] for sign, jacobian, side in moving)
+    out = np.zeros(2)
+    for sign, jacobian, side in moving:
+        out += sign * jacobian @ joint_velocity[side]
+    return out
 
 
 def joints_for(moving: Moving, velocity: np.ndarray) -> dict[str, np.ndarray]:

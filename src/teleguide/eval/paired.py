@@ -65,6 +65,11 @@ class PairedRow:
     reference_time_std_s: float
     mean_g: float
     mean_g_final: float  # mean intensity over the trials' last second (NaN: not recorded)
+    # Paired difference in successes per trial, (rescued - lost) / trials, and its 95%
+    # interval (Wald, for paired proportions; NaN without trials).
+    success_diff: float = math.nan
+    success_diff_low: float = math.nan
+    success_diff_high: float = math.nan
 
     def statistics(self) -> dict[str, Any]:
         """The numbers, without the task and method they belong to (for results.json)."""
@@ -185,7 +190,20 @@ def _row(task: str, method: str, pairs: list[Pair], horizon: float) -> PairedRow
         reference_time_std_s=_std(ref_times),
         mean_g=_mean([a["mean_g"] for a in ours]),
         mean_g_final=_mean([a.get("mean_g_final", math.nan) for a in ours]),
-    )
+        **dict(zip(("success_diff", "success_diff_low", "success_diff_high"),
+                   paired_difference(rescued, lost, len(pairs)), strict=True)),
+    )  # fmt: skip
+
+
+def paired_difference(rescued: int, lost: int, trials: int) -> tuple[float, float, float]:
+    """The paired difference in success rate, ``(rescued - lost) / trials``, with its 95%
+    Wald interval for paired proportions, ``SE = sqrt(b + c - (b - c)^2 / n) / n``, kept
+    inside [-1, 1]."""
+    if trials == 0:
+        return math.nan, math.nan, math.nan
+    diff = (rescued - lost) / trials
+    se = math.sqrt(max(rescued + lost - (rescued - lost) ** 2 / trials, 0.0)) / trials
+    return diff, max(diff - 1.96 * se, -1.0), min(diff + 1.96 * se, 1.0)
 
 
 def paired_rows(
@@ -238,15 +256,17 @@ def statistics_table(rows: list[PairedRow], reference: str = REFERENCE) -> str:
     "reference / method" where it has both (the report's table)."""
     lines = [
         f"| task | method | successes {reference} / method | rescued / lost | McNemar p | "
+        "success difference [95%] | "
         f"RMST (s) {reference} / method | SCT {reference} / method | paired time (s, n) | "
         f"time over successes (s) {reference} / method | mean g | g, last second |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         paired = "-" if not r.paired_trials else f"{r.paired_time_s:+.2f} ({r.paired_trials})"
         lines.append(
             f"| {r.task} | {r.method} | {r.reference_successes}/{r.trials} / "
             f"{r.successes}/{r.trials} | {r.rescued} / {r.lost} | {_p(r.mcnemar_p)} | "
+            f"{r.success_diff:+.2f} [{r.success_diff_low:+.2f}, {r.success_diff_high:+.2f}] | "
             f"{r.reference_rmst_s:.1f} / {r.rmst_s:.1f} | {r.reference_sct:.2f} / {r.sct:.2f} | "
             f"{paired} | {_time(r.reference_time_mean_s, r.reference_time_std_s)} / "
             f"{_time(r.time_mean_s, r.time_std_s)} | {r.mean_g:.2f} | {r.mean_g_final:.2f} |"

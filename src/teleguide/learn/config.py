@@ -73,6 +73,16 @@ class LearnConfig:
     chunk_candidates: int = 16
     chunk_steps: int = 4000  # updates of the chunk critic and prior, batch_size each
     chunk_lr: float = 3e-4
+    # The goal value (learn/goal_value.py), trained after the critic and actor: the episode's
+    # success from the goal-frame positions alone (<part>@<goal>.x/y/z among the object
+    # features), for the value_gradient direction (GuidanceConfig.gradient_value "goal"):
+    # goal_value_members 2 x goal_value_hidden SiLU MLPs, goal_value_steps updates each, on
+    # the frames with a part within goal_value_radius (m) of its goal. 0 steps, or a dataset
+    # without goal frames: none.
+    goal_value_steps: int = 3000
+    goal_value_hidden: int = 64
+    goal_value_members: int = 5
+    goal_value_radius: float = 0.15
     # Calibration: Q_min, Q_max at robust quantiles of Q(s, a_data) over the training
     # set; tau at a low quantile of the normalised score over successful trajectories.
     q_low_quantile: float = 0.02
@@ -165,6 +175,10 @@ class LearnConfig:
         for name in ("chunk_candidates", "chunk_steps"):
             need(getattr(self, name) >= 1, name, ">= 1")
         need(self.chunk_lr > 0, "chunk_lr", "> 0")
+        need(self.goal_value_steps >= 0, "goal_value_steps", ">= 0 (0: no goal value)")
+        need(self.goal_value_hidden >= 1, "goal_value_hidden", ">= 1")
+        need(self.goal_value_members >= 1, "goal_value_members", ">= 1")
+        need(self.goal_value_radius > 0, "goal_value_radius", "> 0 m")
 
     @property
     def q_bound(self) -> float:

@@ -7,6 +7,7 @@ NumPy reader and evaluates the same layers as :mod:`teleguide.learn.networks`.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,6 +19,8 @@ from teleguide.errors import CheckpointError, ConfigError
 from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import PRIOR_STD_RANGE
 from teleguide.learn.risk import RISK_FILE, Risk
+
+GOAL_VALUE_FILE, GOAL_VALUE_META = "goal_value.safetensors", "goal_value.json"
 
 # What a checkpoint that does not record its observation read (before it was recorded).
 OLDER_OBSERVATION = ("observation.state", "observation.environment_state")
@@ -133,6 +136,54 @@ class _ChunkCritic:
         return candidates[np.arange(len(candidates)), best]
 
 
+class GoalValue:
+    """The goal value (:mod:`teleguide.learn.goal_value`): the success probability from
+    the goal-frame positions of raw observations (NumPy, batch first)."""
+
+    def __init__(self, weights: dict[str, np.ndarray], inputs: Sequence[int]) -> None:
+        w = {k: np.asarray(v, dtype=np.float64) for k, v in weights.items()}
+        self.inputs = np.asarray(inputs, dtype=np.intp)
+        self._mean, self._std = w["mean"], w["std"]
+        members = sorted({k.split(".")[0] for k in w if k.startswith("net")})
+        # Each member's layers, stacked: (members, in, out) weights, (members, 1, out) biases.
+        self._layers = [
+            (
+                np.stack([w[f"{m}.{i}.weight"].T for m in members]),
+                np.stack([w[f"{m}.{i}.bias"][None] for m in members]),
+            )
+            for i in (0, 2, 4)
+        ]
+        if not members or self._layers[0][0].shape[1] != len(self.inputs):
+            raise CheckpointError(
+                f"goal value reads {len(self.inputs)} inputs; its {len(members)} networks' "
+                "first layers take another number"
+            )
+
+    @classmethod
+    def load(cls, directory: Path | str) -> GoalValue | None:
+        """The goal value saved in a checkpoint directory, or None where it has none."""
+        directory = Path(directory)
+        path, meta_path = directory / GOAL_VALUE_FILE, directory / GOAL_VALUE_META
+        if not path.is_file():
+            return None
+        try:
+            meta = json.loads(meta_path.read_text())
+            return cls(load_file(path), meta["inputs"])
+        except (OSError, ValueError, KeyError, SafetensorError) as error:
+            raise CheckpointError(f"{path}: not a goal value ({error!r})") from None
+
+    def success(self, s: np.ndarray) -> np.ndarray:
+        """The success probability of each raw observation in ``s`` (B, obs_dim)."""
+        h = (np.asarray(s, dtype=np.float64)[:, self.inputs] - self._mean) / self._std
+        h = np.broadcast_to(h, (len(self._layers[0][0]), *h.shape))  # (members, B, in)
+        for i, (w, b) in enumerate(self._layers):
+            h = np.matmul(h, w) + b
+            if i < len(self._layers) - 1:
+                h = h / (1.0 + np.exp(-np.clip(h, -50, 50)))  # SiLU
+        p = 1.0 / (1.0 + np.exp(-np.clip(h[..., 0], -50, 50)))  # (members, B)
+        return p.mean(axis=0)
+
+
 class NumpyModel:
     """Actor and critic of a checkpoint, batch-first NumPy (float32 weights)."""
 
@@ -147,6 +198,8 @@ class NumpyModel:
         w = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()}
         self.calibration = calibration
         self.warning = warning  # the failure warning fitted with it (risk.json)
+        # The success value of the goal-frame positions (learn/goal_value.py), where trained.
+        self.goal_value: GoalValue | None = None
         self.observation_keys = tuple(observation_keys)
         self.q_bound = float(q_bound)
         obs_mean, obs_std = w["norm.obs_mean"], w["norm.obs_std"]
@@ -204,11 +257,13 @@ class NumpyModel:
             except CheckpointError as error:
                 raise CheckpointError(f"{risk_path}: {error}") from None
         try:
-            return cls(weights, float(config["q_bound"]), calibration, tuple(keys), warning)
+            model = cls(weights, float(config["q_bound"]), calibration, tuple(keys), warning)
         except (KeyError, IndexError, ValueError, TypeError) as error:
             raise CheckpointError(
                 f"{weights_path}: not the tensors of a teleguide model ({error!r})"
             ) from None
+        model.goal_value = GoalValue.load(directory)
+        return model
 
     def _inputs(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:
         """``[s, a]`` clipped to the training range, ``s`` standardised and ``a`` in

@@ -20,6 +20,7 @@ from tqdm import tqdm
 
 from teleguide.data.lerobot import write_json
 from teleguide.data.reader import Dataset, load_dataset
+from teleguide.data.schema import ENVIRONMENT
 from teleguide.data.transitions import Transitions, build_transitions
 from teleguide.errors import ConfigError
 from teleguide.learn import checkpoint, heldout
@@ -27,6 +28,7 @@ from teleguide.learn.calibration import calibrate
 from teleguide.learn.chunk import train_chunk
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.cql import CQL
+from teleguide.learn.goal_value import goal_inputs, train_goal_value
 from teleguide.learn.networks import Model
 from teleguide.learn.risk import RISK_FILE
 from teleguide.strict_json import dumps
@@ -321,6 +323,20 @@ def _train(
     _loop(run, config, progress)
     if run.model.chunk is not None:  # from its start on every run: it takes minutes
         train_chunk(run.model.chunk, run.model.norm, run.train_t, config, run.out)
+    environment = run.dataset.features.get(ENVIRONMENT, {}).get("names") or []
+    inputs = goal_inputs(config.observation_keys, environment)
+    if config.goal_value_steps and inputs:
+        train_goal_value(
+            run.train_t,
+            inputs,
+            run.out,
+            config.goal_value_steps,
+            config.goal_value_hidden,
+            config.goal_value_members,
+            config.goal_value_radius,
+            batch_size=config.batch_size,
+            seed=config.seed,
+        )
     return _finish(run, dataset_dir, config)
 
 

@@ -100,6 +100,12 @@ class ArmKinematics:
         self._set(q)
         return self._site_jacobian()
 
+    def fk_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tool position (3,) and geometric Jacobian (6, n) for joint angles ``q``, from one
+        kinematics pass."""
+        self._set(q)
+        return self.data.site_xpos[self.site_id].copy(), self._site_jacobian()
+
     def _site_jacobian(self) -> np.ndarray:
         mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.site_id)
         return np.vstack([self._jacp[:, self.dadr], self._jacr[:, self.dadr]])

@@ -31,6 +31,7 @@ from teleguide.data.schema import (
 )
 from teleguide.errors import ConfigError
 from teleguide.learn.export import NumpyModel
+from teleguide.learn.value_gradient import DIRECTION, ValueGradient
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.backend import (
@@ -124,6 +125,8 @@ class EpisodeRun:
         task.randomize(platform.model, platform.data, rngs["init"])
         mujoco.mj_forward(platform.model, platform.data)
         platform.contact.update(platform.data)
+        if model is not None and spec.assist is not None:
+            model = with_direction(model, task, spec.guidance_for(guidance), scene)
         self.session = _session(platform, spec, vr, rngs["device"], model, guidance)
         self.guided = self.session.method if isinstance(self.session.method, Guided) else None
         # What the model's observation is made of (without a model, guidance ignores it).
@@ -333,6 +336,24 @@ def load_model(path: Path | str | AssistModel | None, task: Task) -> AssistModel
         task.name,
     )
     return model
+
+
+def with_direction(
+    model: AssistModel, task: Task, config: GuidanceConfig, scene: SceneConfig = SceneConfig()
+) -> AssistModel:
+    """``model``, with the ``value_gradient`` direction added where ``config`` takes it
+    (it needs the task's object features, the arms' bases and the couplings)."""
+    if config.direction != DIRECTION or DIRECTION in model.directions:
+        return model
+    platform = _platform(task, scene)  # compiled once per process
+    bases = {
+        side: np.array([scene.base_x, sign * scene.base_y, scene.table_height])
+        for side, sign in zip(SIDES, (1.0, -1.0), strict=True)
+    }
+    gains = {s: platform.couplings[s].gain for s in SIDES}
+    kinematics = ArmKinematics(scene.follower)
+    goal = model.goal_value if isinstance(model, NumpyModel) else None
+    return ValueGradient(model, task.feature_names(), bases, gains, config, kinematics, goal)
 
 
 def _session(

@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
+from teleguide.data.goal_frames import GoalFrame, goal_frame_features, goal_frame_names
 from teleguide.sim.scene import LEFT_BIT, RIGHT_BIT, WORLD_BIT, SceneConfig
 from teleguide.sim.script import Waypoint
 
@@ -61,6 +62,14 @@ class Task(ABC):
     # Sites that mark a randomised goal (where to set something down): the camera sees
     # them, so the learner must too, or it cannot tell a placement on target from one off.
     goal_sites: tuple[str, ...] = ()
+    # Parts read in their goal's frame as well (teleguide.data.goal_frames): the offset
+    # a value must see to point at this episode's goal rather than where goals usually are.
+    goal_frames: tuple[GoalFrame, ...] = ()
+    # m, world x and y: the goal placed this far from where the task's own randomisation
+    # puts it. Zero in every collection and evaluation; the diagnostics' shifted-goal split
+    # (teleguide.diagnostics.agreement) moves it beyond the training range, to tell a
+    # value that reads the goal from one that learned where goals usually are.
+    goal_shift: tuple[float, float] = (0.0, 0.0)
 
     def __init__(self, scene: SceneConfig = SceneConfig()) -> None:
         self.scene = scene
@@ -87,17 +96,20 @@ class Task(ABC):
 
     def features(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """Object features for the observation: position and orientation of each body,
-        then the position of each goal site."""
+        the position of each goal site, then each goal frame's part pose."""
         parts = []
         for name in self.tracked_bodies:
             body = model.body(name)
             parts.append(data.xpos[body.id])
             parts.append(data.xquat[body.id])
         parts += [data.site(name).xpos for name in self.goal_sites]
-        return np.concatenate(parts) if parts else np.zeros(0)
+        world = np.concatenate(parts) if parts else np.zeros(0)
+        if not self.goal_frames:
+            return world
+        relative = goal_frame_features(world, self._world_names(), self.goal_frames)
+        return np.concatenate([world, relative])
 
-    def feature_names(self) -> list[str]:
-        """Names of :meth:`features` entries."""
+    def _world_names(self) -> list[str]:
         names = []
         for body in self.tracked_bodies:
             names += [f"{body}.{a}" for a in ("x", "y", "z")]
@@ -105,6 +117,11 @@ class Task(ABC):
         for site in self.goal_sites:
             names += [f"{site}.{a}" for a in ("x", "y", "z")]
         return names
+
+    def feature_names(self) -> list[str]:
+        """Names of :meth:`features` entries."""
+        world = self._world_names()
+        return world + goal_frame_names(self.goal_frames, world)
 
 
 def add_box(

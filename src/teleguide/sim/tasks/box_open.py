@@ -13,6 +13,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from teleguide.data.goal_frames import GoalFrame
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.script import Waypoint
 from teleguide.sim.tasks.base import (
@@ -55,6 +56,7 @@ class BoxOpen(Task):
     group = 1
     description = "left steadies a box by its ledge, right lifts the hinged lid past 120 deg"
     tracked_bodies = ("box", "lid")
+    goal_frames = (GoalFrame("lid", "box"),)  # the lid in the box's frame: its hinge arc
 
     def add_objects(self, spec: mujoco.MjSpec, scene: SceneConfig) -> None:
         """A 300 g box with a ledge, and an 80 g lid on a damped hinge at its far edge."""

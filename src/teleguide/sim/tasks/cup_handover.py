@@ -11,6 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from teleguide.data.goal_frames import GoalFrame
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.script import Retry, Waypoint
 from teleguide.sim.tasks.base import (
@@ -53,6 +54,7 @@ class CupHandover(Task):
     description = "left picks a cup, hands it to right, right places it on the target"
     tracked_bodies = ("cup",)
     goal_sites = ("target",)
+    goal_frames = (GoalFrame("cup", "target"),)  # the cup's bottom from the mark's centre
 
     def add_objects(self, spec: mujoco.MjSpec, scene: SceneConfig) -> None:
         """A cup (a solid 250 g cylinder) and a target mark on the table."""
@@ -79,7 +81,7 @@ class CupHandover(Task):
         z = self.scene.table_height + 0.0005
         cup_xy = np.array([0.45, 0.22]) + rng.uniform(-0.02, 0.02, 2)
         set_free_pose(model, data, "cup", [*cup_xy, z], rng.uniform(-np.pi, np.pi))
-        target = np.array([0.45, -0.22]) + rng.uniform(-0.02, 0.02, 2)
+        target = np.array([0.45, -0.22]) + rng.uniform(-0.02, 0.02, 2) + self.goal_shift
         model.site("target").pos[:2] = target
         self._rest_z = z
         self._lifted = False

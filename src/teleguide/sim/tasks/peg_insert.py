@@ -11,6 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from teleguide.data.goal_frames import GoalFrame
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.script import Retry, Waypoint
 from teleguide.sim.tasks.base import (
@@ -127,6 +128,8 @@ class PegInsert(Task):
     name = "peg_insert"
     description = "left holds a socket by its handle, right inserts a peg (2 mm clearance)"
     tracked_bodies = ("socket", "peg")
+    # The peg's bottom (its origin) from the hole's top, in the socket's frame.
+    goal_frames = (GoalFrame("peg", "socket", (0.0, 0.0, SOCKET_H)),)
 
     def add_objects(self, spec: mujoco.MjSpec, scene: SceneConfig) -> None:
         """Socket (four walls, a floor, a handle toward the left arm) and a square peg."""
@@ -196,6 +199,7 @@ class PegInsert(Task):
         peg near its top, bring its tip over the hole, align, insert, release."""
         up = np.array([0, 0, 1.0])
         hold = np.array([0.45, 0.0, self.scene.table_height + 0.16])  # where the hole is presented
+        hold[:2] += self.goal_shift
 
         def handle_to_hold(seen):  # move so that the hole ends up at ``hold``
             return seen["left_tcp"] + (hold - seen["hole_top"])

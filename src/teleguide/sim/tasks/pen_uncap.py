@@ -12,6 +12,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from teleguide.data.goal_frames import GoalFrame
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.script import Retry, Waypoint
 from teleguide.sim.tasks.base import (
@@ -59,6 +60,9 @@ class PenUncap(Task):
     group = 1
     description = "left lifts a pen from its holder, right pulls the cap off, pen set on target"
     tracked_bodies = ("pen", "cap", "holder")
+    # The cap in the pen's frame (one hand pulls it along the pen the other holds), and
+    # the pen in its holder's (it comes out along the holder's axis).
+    goal_frames = (GoalFrame("cap", "pen"), GoalFrame("pen", "holder"))
 
     def add_objects(self, spec: mujoco.MjSpec, scene: SceneConfig) -> None:
         """Holder (a heavy open square tube), pen, and its cap on a friction slide."""

@@ -1,0 +1,208 @@
+"""Does a direction point where the goal-knowing oracle does? (the agreement table)
+
+For a trained model on ``peg_insert`` or ``cup_handover``: every direction the model has
+(``actor``, and ``chunk`` and ``prior`` where trained with ``--chunk-frames``) and
+``value_gradient`` (with the critic's ``Q~``, the failure head's ``1 - p^(H)`` and, where
+trained, the goal value of the goal-frame positions alone),
+on the final-approach frames of
+
+- the model's own held-out episodes (the operator's recorded command as ``a_tele``), all of
+  them, split by outcome, and where the warning is above its alarm;
+- a *shifted-goal* split: fresh ``factr`` episodes (validation seeds) whose goal is moved
+  along a random axis by twice the half-width of the goal's range in the held-out frames
+  plus 1-2 of its standard deviations (uniform), so that it lands 1-2 standard deviations
+  or more beyond that range; and, within them, the frames where the oracle points away
+  from where the goal usually is (its mean over the held-out frames).
+
+Prints one Markdown table: the pooled mean cosine with its 95% bootstrap interval over
+episodes, and the share of frames with a positive cosine, in 3-D and across.
+
+    python benchmarks/direction_agreement.py --task peg_insert --model runs/models/peg_insert
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, replace
+from multiprocessing import Pool
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+from teleguide.assist.guidance import GuidanceConfig
+from teleguide.data.reader import load_dataset
+from teleguide.data.schema import ACTION
+from teleguide.diagnostics.agreement import (
+    Approach,
+    approach_frames,
+    away_from_usual,
+    corrections,
+    cosines,
+    observations,
+    summary,
+)
+from teleguide.diagnostics.approach import Layout
+from teleguide.learn.export import NumpyModel
+from teleguide.robot.kinematics import ArmKinematics
+from teleguide.sim.episode import episode_frames
+from teleguide.sim.rollout import EpisodeRun, run_episode, with_direction
+from teleguide.sim.scene import SceneConfig
+from teleguide.sim.tasks import get_task
+
+
+@dataclass(frozen=True)
+class Args:
+    """Which model, which splits."""
+
+    task: str  # peg_insert or cup_handover
+    model: Path  # checkpoint directory (its config.json names its dataset and held-out split)
+    shifted: int = 40  # shifted-goal episodes (0: none)
+    seed: int = 60_000  # their seeds: validation operators, never the held-out ones
+    draws: int = 2000  # bootstrap resamples
+    workers: int = 2
+
+
+@dataclass(frozen=True)
+class Split:
+    """Frames of one split: observations, commands, episode of each, and the approach."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    episodes: np.ndarray
+    success: dict[int, bool]
+    approach: Approach
+
+
+def _directions(model: NumpyModel) -> list[tuple[str, str, GuidanceConfig]]:
+    """(label, direction, guidance) of every direction to score."""
+    base = GuidanceConfig()
+    out = [(d, d, base) for d in model.directions]
+    out.append(("value_gradient (Q~)", "value_gradient", replace(base, direction="value_gradient")))
+    aux = replace(base, direction="value_gradient", gradient_value="aux")
+    out.append(("value_gradient (1 - p^H)", "value_gradient", aux))
+    if model.goal_value is not None:
+        goal = replace(base, direction="value_gradient", gradient_value="goal")
+        out.append(("value_gradient (goal value)", "value_gradient", goal))
+    return out
+
+
+def heldout_split(args: Args, model: NumpyModel, layout: Layout) -> Split:
+    """The model's own held-out episodes."""
+    info = json.loads((args.model / "config.json").read_text())["dataset"]
+    dataset = load_dataset(info["root"], labels=info.get("labels"))
+    obs, actions, episodes, success = [], [], [], {}
+    for index in info["heldout_episodes"]:
+        frames = dataset.episode(index)
+        x = observations(frames, model.observation_keys, f"{dataset.root}, episode {index}")
+        obs.append(x)
+        actions.append(frames[ACTION].reshape(len(x), -1))
+        episodes.append(np.full(len(x), index))
+        success[index] = bool(dataset.labels[index].success)
+    o, a, e = np.concatenate(obs), np.concatenate(actions), np.concatenate(episodes)
+    return Split(o, a, e, success, approach_frames(args.task, layout, o))
+
+
+def _shifted_episode(job: tuple[str, int, tuple[float, float], tuple[str, ...]]):
+    task, seed, shift, keys = job
+    skill = "intermediate" if seed % 2 == 0 else "novice"
+
+    def setup(run: EpisodeRun) -> None:
+        run.task.goal_shift = shift
+
+    episode = run_episode(task, "factr", skill, seed, setup=setup)
+    frames = episode_frames(episode)
+    return seed, episode.outcome.success, observations(frames, keys, f"seed {seed}"), frames[ACTION]
+
+
+def shifted_split(args: Args, model: NumpyModel, layout: Layout, held: Split) -> Split:
+    """Fresh episodes with the goal beyond the held-out frames' range."""
+    goals = held.approach.goal[:, :2]
+    centre, half, std = goals.mean(0), 0.5 * np.ptp(goals, axis=0), goals.std(0)
+    rng = np.random.default_rng(args.seed)
+    jobs = []
+    for i in range(args.shifted):
+        axis, sign = int(rng.integers(2)), float(rng.choice([-1.0, 1.0]))
+        shift = np.zeros(2)
+        shift[axis] = sign * (2 * half[axis] + rng.uniform(1.0, 2.0) * std[axis])
+        jobs.append(
+            (args.task, args.seed + i, (float(shift[0]), float(shift[1])), model.observation_keys)
+        )
+    with Pool(args.workers) as pool:
+        results = pool.map(_shifted_episode, jobs, chunksize=1)
+    print(
+        f"shifted goals: centre {centre.round(4)}, half-width {half.round(4)}, std {std.round(4)} m"
+    )
+    obs = np.concatenate([r[2] for r in results])
+    actions = np.concatenate([r[3] for r in results])
+    episodes = np.concatenate([np.full(len(r[2]), r[0]) for r in results])
+    success = {r[0]: bool(r[1]) for r in results}
+    return Split(obs, actions, episodes, success, approach_frames(args.task, layout, obs))
+
+
+def alarm_frames(model: NumpyModel, split: Split, fps: float) -> np.ndarray:
+    """Per approach frame, whether the model's warning (smoothed over its episode) is above
+    its alarm threshold."""
+    warning = model.warning
+    if warning is None:
+        return np.zeros(len(split.approach.rows), dtype=bool)
+    q, p, _ = model.evaluate(split.obs, split.actions)
+    cal = model.calibration
+    raw = np.asarray(warning.raw(cal.normalise(q), p), dtype=float)
+    smoothed = np.empty_like(raw)
+    for e in np.unique(split.episodes):
+        rows = split.episodes == e
+        smoothed[rows] = warning.smooth(raw[rows], fps)
+    return smoothed[split.approach.rows] > warning.threshold
+
+
+def _cells(values: np.ndarray, episodes: np.ndarray, draws: int) -> str:
+    s = summary(values, episodes, draws)
+    if s["frames"] == 0:
+        return "- | -"
+    return f"{s['mean']:+.2f} [{s['low']:+.2f}, {s['high']:+.2f}] | {s['positive']:.0%}"
+
+
+def main(args: Args) -> None:
+    model = NumpyModel.load(args.model)
+    names = get_task(args.task).feature_names()
+    layout = Layout.of(model.observation_keys, names)
+    kin = ArmKinematics(SceneConfig().follower)
+    held = heldout_split(args, model, layout)
+    splits = {"held-out": held}
+    if args.shifted:
+        splits["shifted goal"] = shifted_split(args, model, layout, held)
+    usual = held.approach.goal.mean(0)
+    print(
+        f"{args.task}, model {args.model}: cosine with the oracle on final-approach frames "
+        "(mean [95% interval over episodes] | share > 0)\n"
+    )
+    print("| direction | split | frames | 3-D | across |")
+    print("|---|---|---|---|---|")
+    for label, direction, config in _directions(model):
+        scorer = with_direction(model, get_task(args.task), config)
+        for name, split in splits.items():
+            a = split.approach
+            if len(a.rows) == 0:
+                continue
+            obs, act = split.obs[a.rows], split.actions[a.rows]
+            c = corrections(scorer, obs, act, direction)
+            full, lateral = cosines(args.task, layout, kin, obs, c, a.oracle)
+            ep = split.episodes[a.rows]
+            ok = np.array([split.success[int(e)] for e in ep])
+            groups = {
+                name: np.ones(len(ep), bool),
+                f"{name}, successes": ok,
+                f"{name}, failures": ~ok,
+            }
+            if name == "held-out":
+                groups[f"{name}, warning on"] = alarm_frames(model, split, 25.0)
+            else:
+                groups[f"{name}, away from the usual goal"] = away_from_usual(a, usual)
+            for group, mask in groups.items():
+                cells = [_cells(x[mask], ep[mask], args.draws) for x in (full, lateral)]
+                print(f"| {label} | {group} | {int(mask.sum())} | {cells[0]} | {cells[1]} |")
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

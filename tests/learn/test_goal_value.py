@@ -1,0 +1,86 @@
+"""The goal value reads only the goal-frame positions, learns where episodes succeed
+relative to the goal, and its NumPy inference gives what the network gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from teleguide.data.schema import CONTACT, ENVIRONMENT, STATE, state_names
+from teleguide.data.transitions import Transitions
+from teleguide.errors import CheckpointError, DatasetError
+from teleguide.learn.export import GOAL_VALUE_FILE, GoalValue, NumpyModel
+from teleguide.learn.goal_value import goal_inputs, train_goal_value
+from teleguide.sim.tasks import get_task
+
+
+def test_the_inputs_are_the_goal_frame_positions():
+    names = get_task("peg_insert").feature_names()
+    keys = (STATE, ENVIRONMENT, CONTACT)
+    inputs = goal_inputs(keys, names)
+    start = len(state_names())
+    assert [names[i - start] for i in inputs] == ["peg@socket.x", "peg@socket.y", "peg@socket.z"]
+    assert goal_inputs((STATE, CONTACT), names) == []
+    assert goal_inputs(keys, ["cup.x", "cup.y"]) == []
+
+
+def _episodes(n: int = 400, seed: int = 0) -> Transitions:
+    """One frame per episode: a 2-D offset, and success where it is under 1 cm."""
+    rng = np.random.default_rng(seed)
+    obs = np.zeros((n, 5), np.float32)  # columns 1-3: the goal-frame position
+    obs[:, 1:3] = rng.uniform(-0.03, 0.03, (n, 2))
+    obs[:, 4] = rng.normal(size=n)  # not an input: the value must not read it
+    success = np.linalg.norm(obs[:, 1:3], axis=1) < 0.01
+    z = np.zeros(n, np.float32)
+    return Transitions(
+        observations=obs,
+        actions=np.zeros((n, 1), np.float32),
+        rewards=np.where(success, 1.0, -1.0).astype(np.float32),
+        next_observations=obs,
+        next_actions=np.zeros((n, 1), np.float32),
+        dones=np.ones(n, np.float32),
+        failure_soon=z,
+        episode_index=np.arange(n),
+        frame_index=np.zeros(n, np.int64),
+    )
+
+
+def test_it_learns_that_success_lies_near_the_goal(tmp_path):
+    losses = train_goal_value(
+        _episodes(), [1, 2, 3], tmp_path, 1500, 16, members=2, radius=1.0, batch_size=128
+    )
+    assert len(losses) == 2
+    value = GoalValue.load(tmp_path)
+    assert value is not None
+    near = np.array([[0.0, 0.0, 0.0, 0.0, 5.0]])
+    far = np.array([[0.0, 0.025, -0.02, 0.0, 5.0]])
+    assert value.success(near)[0] > 0.5 > 0.1 > value.success(far)[0]
+    other = near.copy()
+    other[0, 4] = -5.0  # what it does not read changes nothing
+    np.testing.assert_array_equal(value.success(near), value.success(other))
+    # Toward the goal from an offset, the value rises: its slope points at the goal.
+    x = np.array([[0.0, 0.012, 0.0, 0.0, 0.0]])
+    closer = x - np.array([[0.0, 0.002, 0.0, 0.0, 0.0]])
+    assert value.success(closer)[0] > value.success(x)[0]
+
+
+def test_a_checkpoint_without_one_has_none_and_a_broken_one_is_named(tmp_path):
+    assert GoalValue.load(tmp_path) is None
+    (tmp_path / GOAL_VALUE_FILE).write_bytes(b"not safetensors")
+    with pytest.raises(CheckpointError, match=GOAL_VALUE_FILE):
+        GoalValue.load(tmp_path)
+
+
+def test_training_saves_it_beside_the_checkpoint(tiny_model):
+    model = NumpyModel.load(tiny_model)
+    assert model.goal_value is not None
+    names = get_task("peg_insert").feature_names()
+    s = np.zeros((3, model.obs_dim))
+    p = model.goal_value.success(s)
+    assert p.shape == (3,) and ((p >= 0) & (p <= 1)).all()
+    assert len(model.goal_value.inputs) == 3 and names  # peg@socket.x, .y, .z
+
+
+def test_too_few_frames_near_the_goal_is_refused(tmp_path):
+    with pytest.raises(DatasetError, match="within 1e-06 m"):
+        train_goal_value(_episodes(), [1, 2, 3], tmp_path, 10, radius=1e-6)

@@ -1,0 +1,141 @@
+"""The value-gradient direction moves each tool the way the value rises, with the parts
+its hand holds, and asks nothing where the value is flat."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from teleguide.arms import SIDES
+from teleguide.assist.guidance import GuidanceConfig
+from teleguide.data.goal_frames import quat_matrix
+from teleguide.data.schema import CONTACT, ENVIRONMENT, STATE, action_slices, state_names
+from teleguide.errors import ConfigError
+from teleguide.learn.value_gradient import DIRECTION, ValueGradient
+from teleguide.robot.arm import XARM7_HOME
+from teleguide.robot.kinematics import ArmKinematics
+from teleguide.sim.tasks import get_task
+
+KEYS = (STATE, ENVIRONMENT, CONTACT)
+NAMES = get_task("peg_insert").feature_names()
+N_STATE = len(state_names())
+BASES = {"left": np.array([0.0, 0.35, 0.75]), "right": np.array([0.0, -0.35, 0.75])}
+GAINS = {s: np.ones(7) for s in SIDES}
+KIN = ArmKinematics()
+
+
+class OffsetValue:
+    """A stand-in critic whose value falls with the peg's lateral offset from the hole, as
+    read in the socket's frame (``peg@socket``), or with anything ``value`` computes."""
+
+    calibration = None
+    warning = None
+    observation_keys = KEYS
+    directions = ("actor",)
+    act_dim = 16
+
+    def __init__(self, value=None):
+        self.obs_dim = N_STATE + len(NAMES) + 14
+        at = [N_STATE + NAMES.index(f"peg@socket.{a}") for a in "xy"]
+        self.value = value or (lambda s: -np.square(s[:, at]).sum(1))
+
+    def evaluate(self, s, a, failure=True, direction="actor"):
+        p = np.full(len(s), 0.5) if failure else None
+        return self.value(np.asarray(s)), p, np.asarray(a, float)
+
+
+def _state(offset_xy=(0.012, -0.008), closed=1.0) -> np.ndarray:
+    """Both arms at home, the peg hanging 6 cm under the right tool and the socket 10 cm
+    under the left, the peg read ``offset_xy`` (m, socket frame) off the hole (the arms
+    at home are far apart: the stand-in reads only the goal-frame entries)."""
+    s = np.zeros(N_STATE + len(NAMES) + 14)
+    names = state_names()
+    env = s[N_STATE : N_STATE + len(NAMES)]
+    tools = {side: KIN.fk(XARM7_HOME)[0] + BASES[side] for side in SIDES}
+    for side in SIDES:
+        for j in range(7):
+            s[names.index(f"{side}_joint{j + 1}.pos")] = XARM7_HOME[j]
+            s[names.index(f"{side}_leader_joint{j + 1}.pos")] = XARM7_HOME[j]
+        s[names.index(f"{side}_gripper.pos")] = closed
+    yaw = 0.4
+    socket_q = np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
+    socket, peg = tools["left"] - [0, 0, 0.10], tools["right"] - [0, 0, 0.06]
+    values = {"socket": socket, "peg": peg}
+    for body, pos in values.items():
+        for a, v in zip("xyz", pos, strict=True):
+            env[NAMES.index(f"{body}.{a}")] = v
+        env[NAMES.index(f"{body}.qw")] = 1.0
+    for a, v in zip("wxyz", socket_q, strict=True):
+        env[NAMES.index(f"socket.q{a}")] = v
+    for a, v in zip("xyz", [*offset_xy, 0.02], strict=True):
+        env[NAMES.index(f"peg@socket.{a}")] = v
+    env[NAMES.index("peg@socket.qw")] = 1.0
+    return s
+
+
+def _direction(value=None, **changes) -> ValueGradient:
+    config = replace(GuidanceConfig(direction=DIRECTION), **changes)
+    return ValueGradient(OffsetValue(value), NAMES, BASES, GAINS, config, KIN)
+
+
+def _peg_velocity(correction: np.ndarray) -> np.ndarray:
+    """The peg's velocity relative to the socket that a joint correction gives."""
+    j = {side: KIN.jacobian(XARM7_HOME)[:3] for side in SIDES}
+    sl = action_slices()
+    return j["right"] @ correction[sl["right"]] - j["left"] @ correction[sl["left"]]
+
+
+@pytest.mark.parametrize("offset", [(0.012, -0.008), (-0.02, 0.0), (0.0, 0.005)])
+def test_the_correction_closes_the_offset_the_value_reads(offset):
+    direction = _direction()
+    s = _state(offset)
+    a = np.zeros((1, 16))
+    q, _, suggested = direction.evaluate(s[None], a, direction=DIRECTION)
+    v = _peg_velocity(suggested[0] - a[0])
+    socket_q = s[N_STATE + np.array([NAMES.index(f"socket.q{c}") for c in "wxyz"])]
+    wanted = -(quat_matrix(socket_q) @ [*offset, 0.0])  # back toward the hole, in the world
+    cosine = v[:2] @ wanted[:2] / (np.linalg.norm(v[:2]) * np.linalg.norm(wanted[:2]))
+    assert cosine > 0.99
+    # Each tool is capped at gradient_cap; both move, so the part at up to twice that.
+    assert np.linalg.norm(v) <= 2 * GuidanceConfig().gradient_cap + 1e-9
+    np.testing.assert_allclose(q, OffsetValue().value(s[None]))
+
+
+def test_the_other_directions_pass_through():
+    direction = _direction()
+    s, a = _state()[None], np.ones((1, 16))
+    assert direction.directions == ("actor", DIRECTION)
+    np.testing.assert_allclose(direction.evaluate(s, a, direction="actor")[2], a)
+
+
+def test_with_open_grippers_the_tools_move_nothing_the_value_reads():
+    direction = _direction()
+    correction = direction.correction(_state(closed=0.0), np.zeros(16))
+    np.testing.assert_array_equal(correction, 0.0)
+
+
+def test_a_flat_value_asks_for_no_correction():
+    direction = _direction(value=lambda s: np.zeros(len(s)))
+    np.testing.assert_array_equal(direction.correction(_state(), np.zeros(16)), 0.0)
+
+
+def test_a_non_finite_value_asks_for_no_correction():
+    direction = _direction(value=lambda s: np.full(len(s), np.nan))
+    np.testing.assert_array_equal(direction.correction(_state(), np.zeros(16)), 0.0)
+
+
+def test_a_model_without_object_features_is_refused():
+    model = OffsetValue()
+    model.observation_keys = (STATE, CONTACT)
+    with pytest.raises(ConfigError, match="environment_state"):
+        ValueGradient(model, NAMES, BASES, GAINS, GuidanceConfig(), KIN)
+
+
+@pytest.mark.parametrize("field", ["gradient_step", "gradient_cap", "gradient_saturation"])
+def test_the_gradients_settings_are_checked(field):
+    with pytest.raises(ConfigError, match=field):
+        GuidanceConfig(**{field: 0.0})
+    with pytest.raises(ConfigError, match="gradient value"):
+        GuidanceConfig(gradient_value="other")
