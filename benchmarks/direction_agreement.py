@@ -8,6 +8,8 @@ on the final-approach frames of
 
 - the model's own held-out episodes (the operator's recorded command as ``a_tele``), all of
   them, split by outcome, and where the warning is above its alarm;
+- *fresh* ``factr`` episodes on seeds of their own, the same splits: frames that no choice
+  of a direction's settings has seen;
 - a *shifted-goal* split: fresh ``factr`` episodes (validation seeds) whose goal is moved
   along a random axis by twice the half-width of the goal's range in the held-out frames
   plus 1-2 of its standard deviations (uniform), so that it lands 1-2 standard deviations
@@ -59,6 +61,11 @@ class Args:
     model: Path  # checkpoint directory (its config.json names its dataset and held-out split)
     shifted: int = 40  # shifted-goal episodes (0: none)
     seed: int = 60_000  # their seeds: validation operators, never the held-out ones
+    # Fresh episodes with the goals where the task puts them, on seeds of their own: frames
+    # no choice of a direction's settings has seen (the model's held-out episodes were
+    # looked at while the goal value was designed; docs/results/directions.md).
+    fresh: int = 40
+    fresh_seed: int = 61_000
     draws: int = 2000  # bootstrap resamples
     workers: int = 2
 
@@ -115,24 +122,26 @@ def _shifted_episode(job: tuple[str, int, tuple[float, float], tuple[str, ...]])
     return seed, episode.outcome.success, observations(frames, keys, f"seed {seed}"), frames[ACTION]
 
 
-def shifted_split(args: Args, model: NumpyModel, layout: Layout, held: Split) -> Split:
-    """Fresh episodes with the goal beyond the held-out frames' range."""
+def fresh_split(args: Args, model: NumpyModel, layout: Layout, held: Split, shifted: bool) -> Split:
+    """Fresh episodes: with ``shifted``, the goal beyond the held-out frames' range."""
     goals = held.approach.goal[:, :2]
     centre, half, std = goals.mean(0), 0.5 * np.ptp(goals, axis=0), goals.std(0)
-    rng = np.random.default_rng(args.seed)
+    seed, count = (args.seed, args.shifted) if shifted else (args.fresh_seed, args.fresh)
+    rng = np.random.default_rng(seed)
     jobs = []
-    for i in range(args.shifted):
+    for i in range(count):
         axis, sign = int(rng.integers(2)), float(rng.choice([-1.0, 1.0]))
         shift = np.zeros(2)
-        shift[axis] = sign * (2 * half[axis] + rng.uniform(1.0, 2.0) * std[axis])
+        if shifted:
+            shift[axis] = sign * (2 * half[axis] + rng.uniform(1.0, 2.0) * std[axis])
         jobs.append(
-            (args.task, args.seed + i, (float(shift[0]), float(shift[1])), model.observation_keys)
+            (args.task, seed + i, (float(shift[0]), float(shift[1])), model.observation_keys)
         )
     with Pool(args.workers) as pool:
         results = pool.map(_shifted_episode, jobs, chunksize=1)
-    print(
-        f"shifted goals: centre {centre.round(4)}, half-width {half.round(4)}, std {std.round(4)} m"
-    )
+    if shifted:
+        print(f"shifted goals: centre {centre.round(4)}, half-width {half.round(4)}, "
+              f"std {std.round(4)} m")  # fmt: skip
     obs = np.concatenate([r[2] for r in results])
     actions = np.concatenate([r[3] for r in results])
     episodes = np.concatenate([np.full(len(r[2]), r[0]) for r in results])
@@ -170,8 +179,10 @@ def main(args: Args) -> None:
     kin = ArmKinematics(SceneConfig().follower)
     held = heldout_split(args, model, layout)
     splits = {"held-out": held}
+    if args.fresh:
+        splits["fresh"] = fresh_split(args, model, layout, held, shifted=False)
     if args.shifted:
-        splits["shifted goal"] = shifted_split(args, model, layout, held)
+        splits["shifted goal"] = fresh_split(args, model, layout, held, shifted=True)
     usual = held.approach.goal.mean(0)
     print(
         f"{args.task}, model {args.model}: cosine with the oracle on final-approach frames "
@@ -195,7 +206,7 @@ def main(args: Args) -> None:
                 f"{name}, successes": ok,
                 f"{name}, failures": ~ok,
             }
-            if name == "held-out":
+            if name != "shifted goal":
                 groups[f"{name}, warning on"] = alarm_frames(model, split, 25.0)
             else:
                 groups[f"{name}, away from the usual goal"] = away_from_usual(a, usual)

@@ -172,3 +172,15 @@ def test_the_chunk_directions_run_in_closed_loop_and_the_paper_row_ignores_them(
         np.testing.assert_array_equal(
             paper.frames["assist.tau_guide"], actor.frames["assist.tau_guide"]
         )
+
+
+@pytest.mark.parametrize("value", ["q", "aux", "goal"])
+def test_the_value_gradient_direction_runs_in_closed_loop(tiny_model, value):
+    guidance = GuidanceConfig(
+        direction="value_gradient", gradient_value=value, law="anisotropic", K_max=15.0
+    )
+    episode = run_episode("peg_insert", "ours", "novice", 3, model=tiny_model, guidance=guidance)
+    f = episode.frames
+    assert np.isfinite(f["assist.a_assist"]).all()
+    assert np.abs(f["assist.tau_guide"]).max() <= guidance.tau_max
+    assert episode.outcome.cause  # it ran to an outcome

@@ -59,6 +59,7 @@ def test_it_learns_that_success_lies_near_the_goal(tmp_path):
     other[0, 4] = -5.0  # what it does not read changes nothing
     np.testing.assert_array_equal(value.success(near), value.success(other))
     # Toward the goal from an offset, the value rises: its slope points at the goal.
+    assert value.covers(near)[0] and not value.covers(far + np.array([[0, 5.0, 0, 0, 0]]))[0]
     x = np.array([[0.0, 0.012, 0.0, 0.0, 0.0]])
     closer = x - np.array([[0.0, 0.002, 0.0, 0.0, 0.0]])
     assert value.success(closer)[0] > value.success(x)[0]

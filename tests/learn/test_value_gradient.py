@@ -139,3 +139,11 @@ def test_the_gradients_settings_are_checked(field):
         GuidanceConfig(**{field: 0.0})
     with pytest.raises(ConfigError, match="gradient value"):
         GuidanceConfig(gradient_value="other")
+
+
+def test_without_the_vertical_the_tools_move_across_only():
+    lifted = lambda s: s[:, N_STATE + NAMES.index("peg@socket.z")] * 10.0  # noqa: E731
+    direction = _direction(value=lifted, gradient_vertical=False)
+    assert not direction.correction(_state(), np.zeros(16)).any()  # the value rose only upward
+    upward = _direction(value=lifted)
+    assert upward.correction(_state(), np.zeros(16)).any()

@@ -2,7 +2,9 @@
 
 Policy tick (every ``dt_pi``): ``a_assist = pi(s)`` from the configured direction
 (``GuidanceConfig.direction``: the actor, the chunk critic's choice among the behaviour
-prior's draws and the operator's command, or the prior's mean), ``Q~ = norm(Q(s,
+prior's draws and the operator's command, the prior's mean, or the operator's command plus
+a step up the learned value's gradient along each tool, ``value_gradient``, which the
+model is given by ``teleguide.sim.rollout.with_direction``), ``Q~ = norm(Q(s,
 a_tele))``; per arm the follower increment ``a_assist * dt_pi`` maps to the leader through
 ``S^-1``, saturated per joint at ``dq_max``: ``dq_des = sat(S^-1 a_assist dt_pi) / dt_pi``.
 The intensity ``g`` comes from the configured risk (``GuidanceConfig.risk``):
@@ -116,6 +118,9 @@ class GuidanceConfig:
     gradient_cap: float = 0.03
     gradient_saturation: float = 10.0
     gradient_value: GradientValue = "q"
+    # False: the correction moves the tools across only (the gradient's vertical part
+    # dropped), as the lateral oracle of the ceiling does.
+    gradient_vertical: bool = True
 
     def __post_init__(self) -> None:
         check_name("guidance law", self.law, LAWS)
@@ -208,8 +213,9 @@ class Guidance:
         if model is not None and config.direction not in model.directions:
             raise ConfigError(
                 f"guidance direction {config.direction!r}: the model has "
-                f"{', '.join(model.directions)} (train with --chunk-frames, which resumes a "
-                "finished checkpoint, or set --guidance.direction actor)"
+                f"{', '.join(model.directions)} (chunk and prior: train with --chunk-frames, "
+                "which resumes a finished checkpoint; value_gradient: a session with object "
+                "poses adds it; or set --guidance.direction actor)"
             )
         self.warning = None if model is None or config.risk == "q" else model.warning
         if model is not None and config.risk != "q":

@@ -136,13 +136,23 @@ class _ChunkCritic:
         return candidates[np.arange(len(candidates)), best]
 
 
+def near_goal(x: np.ndarray, radius: float) -> np.ndarray:
+    """Rows of goal-frame positions ``x`` (N, 3 R: x, y, z per relation) with some part
+    within ``radius`` metres of its goal."""
+    distances = np.linalg.norm(np.asarray(x).reshape(len(x), -1, 3), axis=2)
+    return distances.min(axis=1) < radius
+
+
 class GoalValue:
     """The goal value (:mod:`teleguide.learn.goal_value`): the success probability from
     the goal-frame positions of raw observations (NumPy, batch first)."""
 
-    def __init__(self, weights: dict[str, np.ndarray], inputs: Sequence[int]) -> None:
+    def __init__(
+        self, weights: dict[str, np.ndarray], inputs: Sequence[int], radius: float = np.inf
+    ) -> None:
         w = {k: np.asarray(v, dtype=np.float64) for k, v in weights.items()}
         self.inputs = np.asarray(inputs, dtype=np.intp)
+        self.radius = float(radius)  # m: it was fitted where a part is this near its goal
         self._mean, self._std = w["mean"], w["std"]
         members = sorted({k.split(".")[0] for k in w if k.startswith("net")})
         # Each member's layers, stacked: (members, in, out) weights, (members, 1, out) biases.
@@ -168,9 +178,14 @@ class GoalValue:
             return None
         try:
             meta = json.loads(meta_path.read_text())
-            return cls(load_file(path), meta["inputs"])
+            return cls(load_file(path), meta["inputs"], float(meta.get("radius_m", np.inf)))
         except (OSError, ValueError, KeyError, SafetensorError) as error:
             raise CheckpointError(f"{path}: not a goal value ({error!r})") from None
+
+    def covers(self, s: np.ndarray) -> np.ndarray:
+        """Whether each raw observation lies where the value was fitted (a part within its
+        radius of its goal); elsewhere its slope is an extrapolation."""
+        return near_goal(np.asarray(s, dtype=np.float64)[:, self.inputs], self.radius)
 
     def success(self, s: np.ndarray) -> np.ndarray:
         """The success probability of each raw observation in ``s`` (B, obs_dim)."""

@@ -16,11 +16,9 @@ on the frames where a part is within a radius of its goal (15 cm: the approach, 
 offset is what decides; a peg still on the table says nothing about it). Each ``f_k`` is a
 small MLP with smooth (SiLU) units, so that its gradient is defined everywhere (a ReLU
 network's is piecewise constant, and its finite differences are steps); the members differ
-by their initialisation and batches, and their mean has a steadier slope than any one
-(on peg, the agreement with the oracle went from about 0.56 for one to 0.65 for five, on
-the same held-out frames; docs/results/directions.md). It trains
-after the critic and actor, on their training episodes, with a random stream of its own,
-and is saved beside the checkpoint as ``goal_value.safetensors`` with its inputs' indices
+by their initialisation and batches, and their mean has a steadier slope than any one.
+It trains after the critic and actor, on their training episodes, with a random stream of
+its own, and is saved beside the checkpoint as ``goal_value.safetensors`` with its inputs' indices
 in the observation. :class:`teleguide.learn.export.GoalValue` is its NumPy inference.
 """
 
@@ -39,7 +37,7 @@ from torch.nn import functional
 from teleguide.data.schema import ENVIRONMENT, observation_size
 from teleguide.data.transitions import Transitions
 from teleguide.errors import DatasetError
-from teleguide.learn.export import GOAL_VALUE_FILE, GOAL_VALUE_META
+from teleguide.learn.export import GOAL_VALUE_FILE, GOAL_VALUE_META, near_goal
 
 
 def goal_inputs(keys: Sequence[str], environment_names: Sequence[str]) -> list[int]:
@@ -60,13 +58,6 @@ def _network(width_in: int, hidden: int) -> nn.Sequential:
         nn.Linear(width_in, hidden), nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
         nn.Linear(hidden, 1),
     )  # fmt: skip
-
-
-def near_goal(x: np.ndarray, radius: float) -> np.ndarray:
-    """Rows of goal-frame positions ``x`` (N, 3 R: x, y, z per relation) with some part
-    within ``radius`` metres of its goal."""
-    distances = np.linalg.norm(x.reshape(len(x), -1, 3), axis=2)
-    return distances.min(axis=1) < radius
 
 
 def train_goal_value(

@@ -11,7 +11,8 @@ operator's own command; central differences over ``+-dx`` along x, y and z give 
 gradient, and ``a_assist = a_tele + J^+ [v; 0]`` with ``v`` a capped step along it. The
 value is the critic's ``Q~`` at the operator's command, the failure head's ``1 - p^(H)``,
 or the goal value (:mod:`teleguide.learn.goal_value`), a function of the goal-frame
-positions alone (``GuidanceConfig.gradient_value``).
+positions alone (``GuidanceConfig.gradient_value``), which asks for nothing where no part
+is within the radius it was fitted on.
 
 This is predict-then-assist in the manner of shared autonomy's hindsight optimisation
 (Javdani et al., 2015), with the learned value in place of a known set of goals. What a
@@ -38,6 +39,7 @@ from teleguide.robot.kinematics import ArmKinematics
 
 DIRECTION = "value_gradient"
 IDENTITY3, IDENTITY6 = np.eye(3), np.eye(6)
+ACROSS = np.array([1.0, 1.0, 0.0])  # keeps a world vector's horizontal part
 # Added to J J^T before it is inverted: 1e-6 (m or rad)^2 keeps J^+ within a part in 10^4 of
 # the exact pseudo-inverse away from singularities, and bounded at them.
 PSEUDOINVERSE_DAMPING = 1e-6
@@ -186,14 +188,21 @@ class ValueGradient:
         gradient (value per metre, world frame), and the joint-velocity correction."""
         c = self.config
         displaced, pinv = self._displaced(np.asarray(s, dtype=np.float64))
-        commands = np.repeat(np.asarray(a, dtype=np.float64)[None], len(displaced), axis=0)
-        q, p, _ = self.model.evaluate(displaced, commands, True, self.model.directions[0])
+        # The goal value alone reads the displaced states: the critic scores the frame.
+        goal = self.goal_value if c.gradient_value == "goal" else None
+        rows = 1 if goal is not None else len(displaced)
+        commands = np.repeat(np.asarray(a, dtype=np.float64)[None], rows, axis=0)
+        q, p, _ = self.model.evaluate(displaced[:rows], commands, True, self.model.directions[0])
         values = self._values(displaced, q, p)
         n = 3 * len(SIDES)
         diff = (values[1 : 1 + n] - values[1 + n :]) / (2 * c.gradient_step)
         gradients = {side: diff[3 * i : 3 * i + 3] for i, side in enumerate(SIDES)}
         correction = np.zeros(self.act_dim)
+        if goal is not None and not goal.covers(displaced[:1])[0]:  # outside where it was fitted
+            return float(q[0]), None if p is None else float(p[0]), gradients, correction
         for side, grad in gradients.items():
+            if not c.gradient_vertical:
+                grad = grad * ACROSS
             norm = float(np.linalg.norm(grad))
             if not np.isfinite(norm) or norm == 0.0:
                 continue  # a flat or broken value asks for nothing
