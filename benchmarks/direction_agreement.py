@@ -48,7 +48,7 @@ from teleguide.diagnostics.approach import Layout
 from teleguide.learn.export import NumpyModel
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.episode import episode_frames
-from teleguide.sim.rollout import EpisodeRun, run_episode, with_direction
+from teleguide.sim.rollout import run_episode, with_direction
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
 
@@ -113,11 +113,7 @@ def heldout_split(args: Args, model: NumpyModel, layout: Layout) -> Split:
 def _shifted_episode(job: tuple[str, int, tuple[float, float], tuple[str, ...]]):
     task, seed, shift, keys = job
     skill = "intermediate" if seed % 2 == 0 else "novice"
-
-    def setup(run: EpisodeRun) -> None:
-        run.task.goal_shift = shift
-
-    episode = run_episode(task, "factr", skill, seed, setup=setup)
+    episode = run_episode(task, "factr", skill, seed, goal_shift=shift)
     frames = episode_frames(episode)
     return seed, episode.outcome.success, observations(frames, keys, f"seed {seed}"), frames[ACTION]
 

@@ -129,8 +129,12 @@ def resume_settings(config: LearnConfig) -> dict:
     # How long, how often, where, and how the held-out episodes are scored after training.
     metrics_only = ("risk", "risk_uncertainty", "risk_smoothing_s", "false_alarm_target")
     after_loop = ("chunk_frames", "chunk_candidates", "chunk_steps", "chunk_lr")
-    after_loop_too = ("goal_value_steps", "goal_value_hidden", "goal_value_members")
-    after_loop_too += ("goal_value_radius",)
+    goal_value = (
+        "goal_value_steps",
+        "goal_value_hidden",
+        "goal_value_members",
+        "goal_value_radius",
+    )
     for name in (
         "steps",
         "log_every",
@@ -138,7 +142,7 @@ def resume_settings(config: LearnConfig) -> dict:
         "device",
         *metrics_only,
         *after_loop,
-        *after_loop_too,
+        *goal_value,
     ):
         settings.pop(name)
     return settings

@@ -8,7 +8,8 @@ joints by ``J^+ [dx; 0]`` (the orientation kept), its leader's by ``S^-1`` of th
 part that hand holds by ``dx``, and the goal-frame features of those parts with them
 (:mod:`teleguide.data.goal_frames`). The value of each displaced state is scored at the
 operator's own command; central differences over ``+-dx`` along x, y and z give each tool's
-gradient, and ``a_assist = a_tele + J^+ [v; 0]`` with ``v`` a capped step along it. The
+gradient, and ``a_assist = a_tele + J_p^+ v`` (the least joint motion that moves the tool at
+``v``) with ``v`` a capped step along it. The
 value is the critic's ``Q~`` at the operator's command, the failure head's ``1 - p^(H)``,
 or the goal value (:mod:`teleguide.learn.goal_value`), a function of the goal-frame
 positions alone (``GuidanceConfig.gradient_value``), which asks for nothing where no part
@@ -131,23 +132,30 @@ class ValueGradient:
                 held[body] = side
         return held
 
-    def _tool(self, q: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
-        """One arm's tool position (world) and the joint motion per unit Cartesian step of
-        its tool with the orientation kept: ``J^+`` of the 6-D Jacobian, its first three
-        columns (7, 3), by a damped solve (a few microseconds, where an SVD is tens)."""
+    def _tool(self, q: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One arm's tool position (world); the joint motion per unit Cartesian step of its
+        tool with the orientation kept, ``J^+`` of the 6-D Jacobian, its first three columns
+        (7, 3: a displaced state is a consistent one); and the least joint motion per unit
+        tool velocity, ``J_p^+`` of the position rows alone (7, 3: what the correction asks
+        of the operator; holding the orientation too asks for large joint motions that the
+        anisotropic law then resists). Damped solves: a few microseconds, an SVD tens."""
         position, jacobian = self.kin.fk_jacobian(q)
         gram = jacobian @ jacobian.T
         gram[np.diag_indices(6)] += PSEUDOINVERSE_DAMPING
-        return position + self._bases[side], jacobian.T @ np.linalg.solve(gram, IDENTITY6[:, :3])
+        keep = jacobian.T @ np.linalg.solve(gram, IDENTITY6[:, :3])
+        rows = jacobian[:3]
+        gram3 = rows @ rows.T
+        gram3[np.diag_indices(3)] += PSEUDOINVERSE_DAMPING
+        return position + self._bases[side], keep, rows.T @ np.linalg.solve(gram3, IDENTITY3)
 
     def _displaced(self, s: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``(1 + 2 * 3 * len(SIDES), obs_dim)`` observations: ``s`` itself, then each tool
         moved by ``+step`` along x, y, z, then by ``-step`` (side by side); and each side's
-        ``J^+`` (7, 3)."""
+        ``J_p^+`` (7, 3), for the correction."""
         step = self.config.gradient_step
-        tools, pinv = {}, {}
+        tools, pinv, least = {}, {}, {}
         for side in SIDES:
-            tools[side], pinv[side] = self._tool(s[self._follower[side]], side)
+            tools[side], pinv[side], least[side] = self._tool(s[self._follower[side]], side)
         held = self._held(s, tools)
         # Row k of a side's block is what a unit step of its tool along axis k changes.
         blocks = []
@@ -166,7 +174,7 @@ class ValueGradient:
                     )
             blocks.append(block)
         change = step * np.concatenate(blocks)
-        return np.concatenate([s[None], s + change, s - change]), pinv
+        return np.concatenate([s[None], s + change, s - change]), least
 
     def _values(self, s: np.ndarray, q: np.ndarray, p: np.ndarray | None) -> np.ndarray:
         """The configured value of observations ``s``, from the critic's raw scores ``q``

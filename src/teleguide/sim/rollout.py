@@ -276,6 +276,7 @@ def run_episode(
     time_limit: float | None = None,
     setup: Callable[[EpisodeRun], None] | None = None,
     cameras: CameraConfig = CameraConfig(),
+    goal_shift: tuple[float, float] = (0.0, 0.0),
 ) -> Episode:
     """Run one episode to success, failure or time-out; assisted methods use ``model``, a
     checkpoint directory or a loaded model (no model: they render no guidance). An
@@ -286,11 +287,14 @@ def run_episode(
     replaces the task's 30 s (the data episodes') for an evaluation protocol. ``setup``
     is called with the episode before it runs, for an experiment that changes or watches
     it (an operator's misjudgement set by hand, a servo hook). ``cameras`` renders those
-    cameras at every policy frame into the episode's ``images.<camera>`` streams."""
+    cameras at every policy frame into the episode's ``images.<camera>`` streams.
+    ``goal_shift`` (m, world x and y) places the goal that far from where the task puts it
+    (``Task.goal_shift``: the diagnostics' shifted-goal split; zero everywhere else)."""
     spec = get_method(method)
     if exploration.std > 0 and not spec.has_leader:
         raise ConfigError(f"{method!r} has no leader arm to perturb")
     task = get_task(task_name, scene)
+    task.goal_shift = (float(goal_shift[0]), float(goal_shift[1]))  # before it is placed
     loaded = load_model(model, task) if spec.needs_model else None
     run = EpisodeRun(
         task=task,

@@ -1,0 +1,51 @@
+"""``benchmarks/direction_agreement.py`` runs end to end on a small model and prints one
+row per direction and split; a shifted-goal episode really has its goal moved."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from teleguide.sim.rollout import run_episode
+from teleguide.sim.tasks import get_task
+
+
+def _script():
+    path = Path(__file__).parents[2] / "benchmarks" / "direction_agreement.py"
+    spec = importlib.util.spec_from_file_location("direction_agreement", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_it_prints_every_direction_on_every_split(tiny_model, capsys):
+    script = _script()
+    script.main(script.Args("peg_insert", tiny_model, shifted=1, fresh=1, draws=50, workers=1))
+    out = capsys.readouterr().out
+    for label in ("actor", "chunk", "prior", "value_gradient (Q~)", "value_gradient (goal value)"):
+        assert f"| {label} | held-out |" in out
+        assert f"| {label} | fresh |" in out
+        assert f"| {label} | shifted goal |" in out
+
+
+def test_a_shifted_goal_moves_the_cup_target_and_the_pegs_hole():
+    names = get_task("cup_handover").feature_names()
+    at = [names.index(f"target.{a}") for a in "xy"]
+    plain = run_episode("cup_handover", "factr", "expert", 5, time_limit=0.2)
+    moved = run_episode(
+        "cup_handover", "factr", "expert", 5, time_limit=0.2, goal_shift=(0.05, -0.02)
+    )
+    delta = moved.frames["environment_state"][0, at] - plain.frames["environment_state"][0, at]
+    np.testing.assert_allclose(delta, [0.05, -0.02], atol=1e-9)
+    # The peg's hole is where the left hand presents it: the presentation point moves.
+    shift = (0.0, 0.03)
+    plain = run_episode("peg_insert", "factr", "expert", 5)
+    moved = run_episode("peg_insert", "factr", "expert", 5, goal_shift=shift)
+    names = get_task("peg_insert").feature_names()
+    y = names.index("socket.y")
+    lifted = plain.frames["environment_state"][-1, y], moved.frames["environment_state"][-1, y]
+    assert abs(lifted[1] - lifted[0] - 0.03) < 0.01
