@@ -140,6 +140,7 @@ class BallCup(CupHandover):
     name = "ball_cup"
     tracked_bodies = ("ball_cup",)
     goal_sites = ()
+    goal_frames = ()
 
     def add_objects(self, spec, scene):
         body = spec.worldbody.add_body(name="ball_cup", pos=[0.4, 0, 0.8])
