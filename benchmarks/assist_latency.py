@@ -38,7 +38,8 @@ from teleguide.data.schema import (
 from teleguide.learn import checkpoint
 from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import LearnConfig
-from teleguide.learn.export import NumpyModel
+from teleguide.learn.export import GoalValue, NumpyModel
+from teleguide.learn.goal_value import goal_inputs
 from teleguide.learn.networks import Model
 from teleguide.sim.rollout import with_direction
 from teleguide.sim.tasks import get_task
@@ -73,14 +74,34 @@ def _guidance(config: LearnConfig, env_dim: int, direction: str) -> tuple[Guidan
             Calibration(-10.0, 10.0, 0.5),
         )
         bundle = NumpyModel.load(tmp)
-    guidance_config = GuidanceConfig(direction=direction)  # type: ignore[arg-type]
     assisting: AssistModel = bundle
-    if direction == "value_gradient":  # on the peg task's object features
+    if direction not in ("value_gradient", "value_gradient_goal"):
+        guidance_config = GuidanceConfig(direction=direction)  # type: ignore[arg-type]
+    else:  # on the peg task's object features
+        guidance_config = GuidanceConfig(direction="value_gradient")
+        if direction == "value_gradient_goal":
+            names = get_task(GRADIENT_TASK).feature_names()
+            inputs = goal_inputs(config.observation_keys, names)
+            bundle.goal_value = _goal_value(inputs, config.goal_value_members)
+            guidance_config = replace(guidance_config, gradient_value="goal")
         assisting = with_direction(bundle, get_task(GRADIENT_TASK), guidance_config)
     guidance = Guidance(
         assisting, guidance_config, action_slices(), {s: np.ones(N_JOINTS) for s in SIDES}
     )
     return guidance, 4 * sum(p.numel() for p in model.parameters())
+
+
+def _goal_value(inputs: list[int], members: int, hidden: int = 64) -> GoalValue:
+    """A goal value of the default size with random weights (its cost is its size's)."""
+    rng = np.random.default_rng(1)
+    w = {"mean": np.zeros(len(inputs)), "std": np.full(len(inputs), 0.05)}
+    for m in range(members):
+        for i, (n_in, n_out) in zip(
+            (0, 2, 4), ((len(inputs), hidden), (hidden, hidden), (hidden, 1)), strict=True
+        ):
+            w[f"net{m}.{i}.weight"] = rng.normal(size=(n_out, n_in)) / np.sqrt(n_in)
+            w[f"net{m}.{i}.bias"] = np.zeros(n_out)
+    return GoalValue(w, inputs)
 
 
 def _time(calls: int, *ticks) -> list[np.ndarray]:
@@ -134,6 +155,8 @@ def main(calls: int = 10_000) -> None:
         ),
         # Twelve displaced states through both critics, and two Jacobians, per tick.
         "value_gradient": (LearnConfig(chunk_frames=0), "value_gradient", gradient_dim),
+        # The same with the goal value: one critic pass, the goal value on the thirteen.
+        "value_gradient_goal": (LearnConfig(chunk_frames=0), "value_gradient_goal", gradient_dim),
     }
     for name, (config, direction, env_dim) in sizes.items():
         guidance, weight_bytes = _guidance(config, env_dim, direction)
@@ -176,6 +199,9 @@ def main(calls: int = 10_000) -> None:
     print(f"policy tick p99, chunk direction ({draws} draws): {p99['chunk']:.1f} us")
     print(f"policy tick p99, with the features with memory: {p99['memory']:.1f} us")
     print(f"policy tick p99, value_gradient direction: {p99['value_gradient']:.1f} us")
+    print(
+        f"policy tick p99, value_gradient with the goal value: {p99['value_gradient_goal']:.1f} us"
+    )
     print("goals: policy tick p99 <= 150 us, servo tick p99 <= 15 us")
     print(f"policy tick p99 us: {p99['default']:.1f}")
     print(f"servo tick p99 us: {np.percentile(servo * 1e6, 99):.1f}")
