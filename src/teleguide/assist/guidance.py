@@ -74,7 +74,7 @@ class GuidanceConfig:
 
     K_min: float = 0.0  # Nm s/rad, stiffness of the velocity attractor when safe
     # Nm s/rad, when the score says failure: 0.5, chosen with the law and the direction
-    # below (docs/results.md, "Assistance chosen on validation operators"). The paper's
+    # below (docs/results/assistance.md, "Assistance chosen on validation operators"). The paper's
     # row (ours_paper) keeps the 1 it was built with.
     K_max: float = 0.5
     D_0: float = 0.02  # Nm s/rad, constant damping
@@ -94,7 +94,7 @@ class GuidanceConfig:
     # operator's own command (a model trained with LearnConfig.chunk_frames > 0;
     # learn/chunk.py), or "prior", that prior's mean unranked (the control for what the
     # ranking adds). The attractor toward the prior's mean at K_max 0.5, chosen on
-    # validation operators (seeds 70000-70019, four tasks, docs/results.md) among the
+    # validation operators (seeds 70000-70019, four tasks, docs/results/assistance.md) among the
     # points that meet the policy tick's latency goal: ours completed 57 of 80 trials
     # against factr's 50 (10 rescued, 3 lost). The chunk critic's ranking did as well on
     # average over K_max (59 at 1, 53 at 0.5) but misses the policy tick's latency goal

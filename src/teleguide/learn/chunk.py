@@ -3,7 +3,7 @@ whose draws it re-ranks (re-ranking in the style of V-GPS, Nakamoto et al. 2024,
 IDQL, Hansen-Estruch et al. 2023).
 
 A 40 ms command barely changes where a part goes, and a SARSA critic of smooth human
-commands ranks one against another by about 1% of its spread (docs/results.md). What
+commands ranks one against another by about 1% of its spread (docs/results/assistance.md). What
 is ranked here is a manoeuvre, the mean command over the next ``K`` frames, scored by
 how the episode it was part of ended (a Monte Carlo target, undiscounted: every frame of a
 success is rewarded alike, so a discount would only say how near the episode's end is)::

@@ -20,7 +20,8 @@ class LearnConfig:
     # Networks.
     # Units per hidden layer. 128, not 256: the assistance evaluates the actor and both
     # critics every policy tick, and 3x128 weights (0.5 MB) stay in a core's L2 where
-    # 3x256 (1.8 MB) do not; held-out failure prediction is about the same (docs/results.md).
+    # 3x256 (1.8 MB) do not; held-out failure prediction is about the same
+    # (docs/results/warning.md).
     hidden: int = 128
     depth: int = 3  # hidden layers per MLP (critic trunks and actor)
     # Bellman target y = r + gamma * Q_target(s', a'_data). With r = +-1 at every step,
@@ -46,7 +47,7 @@ class LearnConfig:
     # Actor: -Q(s, pi(s)) / mean|Q| + lambda_anchor ||pi(s) - a_tele||^2 + beta ||pi(s)||^2,
     # actions in normalised units; dividing Q by its batch mean magnitude makes the
     # anchor weight mean the same on every task. 0.3, chosen on validation operators: guided
-    # by its actor, more peg insertions succeeded than with 1 or 0.1 (docs/results.md).
+    # by its actor, more peg insertions succeeded than with 1 or 0.1 (docs/results/assistance.md).
     actor_lr: float = 1e-4
     lambda_anchor: float = 0.3
     beta: float = 1e-3
@@ -56,7 +57,7 @@ class LearnConfig:
     # awr_max_weight) over the batch's mean weight, A = min(Q1, Q2)(s, u) - V(s), with V(s)
     # fitted to the target critic's Q(s, u) by expectile regression at awr_expectile. It
     # never asks the critic about actions off the data, where the conservative term pushes
-    # the values down and the "q" actor learnt no corrective direction (docs/results.md).
+    # the values down and the "q" actor learnt no corrective direction (docs/results/assistance.md).
     actor_objective: Literal["q", "awr"] = "q"
     awr_temperature: float = 1.0  # Q units (rewards +-1 per frame): A of +1 weighs e times more
     awr_max_weight: float = 20.0  # caps exp(A / T), so that a few frames cannot take the batch
@@ -99,7 +100,7 @@ class LearnConfig:
     # A seeded share of the training episodes (each outcome alike) that the critic never
     # trains on: the risk's combination and its threshold are fitted on them. On the
     # critic's own episodes the threshold met 10% but gave 12-18% on new ones: the critic
-    # had learnt its training successes as safe (docs/results.md). 0: fit on the critic's.
+    # had learnt its training successes as safe (docs/results/warning.md). 0: fit on the critic's.
     calibration_fraction: float = 0.2
     # Episodes held out for the metrics: a seeded share of each outcome, or (when set)
     # every episode of one operator skill, to measure a shift in the population.
@@ -113,7 +114,7 @@ class LearnConfig:
     # ``--observation-keys observation.state``.
     # The followers' contact torques are in by default: a jam, a push that displaces an
     # object or an e-stop is a force event before it is a pose, and every failure
-    # prediction measured improved with them (docs/results.md). Two features with memory
+    # prediction measured improved with them (docs/results/warning.md). Two features with memory
     # may join them, computed from the recorded frames (teleguide.data.history):
     # observation.elapsed (seconds since the start) and observation.contact_load (|tau_ext|
     # low-passed); measured on validation splits, they did not improve the warning.

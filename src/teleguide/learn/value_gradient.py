@@ -123,9 +123,9 @@ class ValueGradient:
         """Body -> the side holding it, for one observation."""
         closed = [side for side in SIDES if s[self._gripper[side]] > GRIPPER_CLOSED]
         held: dict[str, str] = {}
+        if not closed:
+            return held
         for body, entries in self._bodies.items():
-            if not closed:
-                break
             distance = {side: float(np.linalg.norm(s[entries] - tools[side])) for side in closed}
             side = min(distance, key=distance.__getitem__)
             if distance[side] < GRASP_RADIUS:

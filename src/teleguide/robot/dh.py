@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from teleguide.data.goal_frames import quat_multiply
+
 
 @dataclass(frozen=True)
 class MDHJoint:
@@ -57,18 +59,5 @@ def mdh_body_offset(joint: MDHJoint, scale: float = 1.0) -> tuple[np.ndarray, np
     quat_alpha = np.array([np.cos(joint.alpha / 2), np.sin(joint.alpha / 2), 0.0, 0.0])
     if joint.offset:
         quat_offset = np.array([np.cos(joint.offset / 2), 0.0, 0.0, np.sin(joint.offset / 2)])
-        quat_alpha = _quat_mul(quat_alpha, quat_offset)
+        quat_alpha = quat_multiply(quat_alpha, quat_offset)
     return pos, quat_alpha
-
-
-def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    w1, x1, y1, z1 = p
-    w2, x2, y2, z2 = q
-    return np.array(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ]
-    )

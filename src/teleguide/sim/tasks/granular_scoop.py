@@ -61,7 +61,7 @@ the grasp, the bowl or the cup knocked or tipped, an object off the table, an e-
 Only soybeans are registered. Rice (60 capsules) and salt (60 coarse spheres) were
 built on this base and an expert failed both (too little scooped: 60 grains cover a
 fifth of the floor); they are on the branch ``wip/granular_scoop`` until a thin layer
-can be scooped or more grains can be afforded (docs/results.md, "The paper's tasks").
+can be scooped or more grains can be afforded (docs/results/outcomes.md, "The paper's ten tasks").
 """
 
 from __future__ import annotations
