@@ -45,6 +45,9 @@ class Args:
     window: float = 0.10  # m above the goal where the correction starts
     floor: float = -0.03  # m, where it stops: 3 cm into the hole, where a peg jams
     hold_back: bool = True  # the oracle's vertical part (False: lateral only)
+    # Map the oracle's motion holding each tool's orientation (J^+ of the 6-D Jacobian)
+    # rather than by the least joint motion (J_p^+), as the first ceiling rows were.
+    keep_orientation: bool = False
     workers: int = 2
 
 
@@ -71,7 +74,14 @@ def trial(job: tuple[Args, Config, int]) -> tuple[str, int, str, float, float, f
         return name, i, episode.outcome.cause, episode.outcome.time, np.nan, np.nan
     model = NumpyModel.load(args.model)
     oracle = OracleDirection(
-        model, args.task, args.gain, args.cap, args.window, args.floor, args.hold_back
+        model,
+        args.task,
+        args.gain,
+        args.cap,
+        args.window,
+        args.floor,
+        args.hold_back,
+        args.keep_orientation,
     )
     guidance = guidance_for(law, k_max, intensity)
     episode = run_episode(args.task, "ours", skill, args.seed + i, model=oracle, guidance=guidance)

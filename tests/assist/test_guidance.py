@@ -290,6 +290,14 @@ def test_max_takes_the_larger_intensity():
         assert g_max == pytest.approx(expected)
 
 
+def test_no_risk_means_full_intensity_whatever_the_score():
+    safe = StubModel(1.0, np.zeros(16))  # Q~ = 1: the paper's risk gives g = 0 here
+    assert _intensities(GuidanceConfig(risk="none"), safe, [0.0, 0.9]) == [1.0, 1.0]
+    assert max(_intensities(GuidanceConfig(), safe, [0.0, 0.9])) == 0.0
+    with pytest.raises(ConfigError, match="none"):
+        GuidanceConfig(risk="sometimes")  # type: ignore[arg-type]
+
+
 def test_a_warning_risk_without_a_fitted_warning_is_refused():
     with pytest.raises(ConfigError, match=r"risk\.json"):
         Guidance(StubModel(0.5, np.zeros(16)), GuidanceConfig(risk="warning"), SLICES, GAINS)

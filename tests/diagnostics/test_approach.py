@@ -11,6 +11,7 @@ from teleguide.diagnostics.approach import (
     lateral_jacobians,
     lateral_velocity,
 )
+from teleguide.diagnostics.oracle import joint_velocities, relative_velocity
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.scene import SceneConfig
@@ -76,3 +77,18 @@ def test_follower_joints_are_read_by_name():
     joints = follower_joints(state)
     assert names[int(joints["right"][0])] == "right_joint1.pos"
     assert names[int(joints["left"][6])] == "left_joint7.pos"
+
+
+@pytest.mark.parametrize("task", ["peg_insert", "cup_handover"])
+def test_the_oracles_joint_motion_gives_its_velocity_the_least_way_by_default(task):
+    kin = ArmKinematics(SceneConfig().follower)
+    q = np.asarray(XARM7_HOME, dtype=float)
+    joints = {"left": q, "right": q + 0.05}
+    v = np.array([0.01, -0.02, 0.005])
+    least = joint_velocities(task, kin, joints, v)
+    kept = joint_velocities(task, kin, joints, v, keep_orientation=True)
+    for mapped in (least, kept):
+        np.testing.assert_allclose(relative_velocity(task, kin, joints, mapped), v, atol=1e-9)
+    assert sum(np.linalg.norm(d) for d in least.values()) < sum(
+        np.linalg.norm(d) for d in kept.values()
+    )

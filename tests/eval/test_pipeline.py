@@ -51,6 +51,7 @@ def test_every_output_exists_and_parses(demo):
                 "frac_g_above_0_5",
                 "mean_abs_a_minus_a_tele",
                 "operator_effort",
+                "frac_tau_at_max",
                 "attempts_mean",
             ):
                 assert key in entry, key

@@ -3,7 +3,9 @@ Markdown and LaTeX tables; ``--protocol paper`` runs the paper's tasks only."""
 
 from __future__ import annotations
 
-from teleguide.eval.protocol import PAPER_TRIALS, EvalConfig, paper_protocol
+import numpy as np
+
+from teleguide.eval.protocol import PAPER_TRIALS, EvalConfig, paper_protocol, share_at_bound
 from teleguide.eval.report import grouped, latex_table, markdown_table
 from teleguide.sim.tasks import GROUPS, PAPER_TASKS, TASKS, group_of, paper_tasks
 
@@ -58,3 +60,12 @@ def test_the_paper_protocol_runs_the_papers_tasks_and_its_forty_trials():
     assert config.tasks == paper_tasks() and "peg_insert" not in config.tasks
     assert config.trials == PAPER_TRIALS == 40
     assert paper_protocol(EvalConfig(trials=4)).trials == 4  # a quick look at all of them
+
+
+def test_the_share_at_tau_max_counts_frames_with_any_joint_at_the_bound():
+    torque = np.zeros((4, 14))
+    torque[1, 3] = 0.8  # at the bound
+    torque[2, 9] = -0.8 * (1 - 1e-9)  # a hair under it, either sign
+    torque[3, 0] = 0.79  # below it
+    assert share_at_bound(torque, 0.8) == 0.5
+    assert share_at_bound(np.zeros((0, 14)), 0.8) == 0.0

@@ -13,6 +13,7 @@ from teleguide.assist.guidance import GuidanceConfig
 from teleguide.data.goal_frames import quat_matrix
 from teleguide.data.schema import CONTACT, ENVIRONMENT, STATE, action_slices, state_names
 from teleguide.errors import ConfigError
+from teleguide.learn.export import GoalValue
 from teleguide.learn.value_gradient import DIRECTION, ValueGradient
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
@@ -147,3 +148,54 @@ def test_without_the_vertical_the_tools_move_across_only():
     assert not direction.correction(_state(), np.zeros(16)).any()  # the value rose only upward
     upward = _direction(value=lifted)
     assert upward.correction(_state(), np.zeros(16)).any()
+
+
+def _offset_goal_value(inputs: list[int]) -> GoalValue:
+    """A one-member goal value whose logit falls with the peg's offset across the hole:
+    SiLU(u) + SiLU(-u) = u tanh(u / 2) grows with |u|, for u the first two inputs."""
+    n = len(inputs)
+    first = np.zeros((4, n))
+    first[0, 0], first[1, 0], first[2, 1], first[3, 1] = 1.0, -1.0, 1.0, -1.0
+    w = {
+        "mean": np.zeros(n),
+        "std": np.full(n, 0.01),
+        "net0.0.weight": first,
+        "net0.0.bias": np.zeros(4),
+        "net0.2.weight": np.eye(4),
+        "net0.2.bias": np.zeros(4),
+        "net0.4.weight": -np.ones((1, 4)),
+        "net0.4.bias": np.array([3.0]),
+    }
+    return GoalValue(w, inputs, radius=0.5)
+
+
+def _goal_direction(**changes) -> tuple[ValueGradient, GoalValue]:
+    inputs = [N_STATE + NAMES.index(f"peg@socket.{a}") for a in "xyz"]
+    goal = _offset_goal_value(inputs)
+    config = replace(GuidanceConfig(direction=DIRECTION), gradient_value="goal", **changes)
+    return ValueGradient(OffsetValue(), NAMES, BASES, GAINS, config, KIN, goal), goal
+
+
+@pytest.mark.parametrize("offset", [(0.012, -0.008), (-0.02, 0.004)])
+def test_the_goal_values_slope_is_exact_and_closes_the_offset(offset):
+    direction, goal = _goal_direction()
+    s, a = _state(offset), np.zeros(16)
+    _, _, gradients, correction = direction.step(s, a)
+    # The exact slope is the central difference over the same consistent displacements.
+    jacobians = {side: direction._tool(s[direction._follower[side]], side) for side in SIDES}
+    steps = direction._steps(s, jacobians, joints=True)
+    h = 1e-5
+    numeric = (goal.success(s + h * steps) - goal.success(s - h * steps)) / (2 * h)
+    exact = np.concatenate([gradients[side] for side in SIDES])
+    np.testing.assert_allclose(exact, numeric, rtol=1e-5, atol=1e-8)
+    v = _peg_velocity(correction)
+    socket_q = s[N_STATE + np.array([NAMES.index(f"socket.q{c}") for c in "wxyz"])]
+    wanted = -(quat_matrix(socket_q) @ [*offset, 0.0])
+    assert v[:2] @ wanted[:2] / (np.linalg.norm(v[:2]) * np.linalg.norm(wanted[:2])) > 0.99
+
+
+def test_the_goal_value_asks_nothing_outside_where_it_was_fitted():
+    direction, _ = _goal_direction()
+    far = _state((0.4, 0.4))
+    _, _, gradients, correction = direction.step(far, np.zeros(16))
+    assert gradients == {} and not correction.any()

@@ -19,7 +19,10 @@ The intensity ``g`` comes from the configured risk (``GuidanceConfig.risk``):
   as the warning is, against its alarm threshold (set on calibration successes for a
   false-alarm target): ``g = clip(2 sigmoid(kappa_warning (logit r - logit r_alarm)) - 1,
   0, 1)``, zero below the alarm;
-- ``max``: the larger of the two.
+- ``max``: the larger of the two;
+- ``none``: ``g = 1`` throughout, for a direction that says itself where it asks for
+  something (``value_gradient`` on the goal value asks nothing outside the region it was
+  fitted on, nor where its slope is flat).
 
 Servo tick (every ``dt_s``): ``g`` is low-passed; ``K_v = K_min + g (K_max - K_min)``;
 the torque on each leader follows the configured law (``GuidanceConfig.law``), saturated
@@ -60,7 +63,7 @@ from teleguide.errors import ConfigError, check_name
 # the paper's first.
 Law = Literal["attractor", "correction", "anisotropic"]
 LAWS: tuple[Law, ...] = get_args(Law)
-RiskSource = Literal["q", "warning", "max"]
+RiskSource = Literal["q", "warning", "max", "none"]
 RISK_SOURCES: tuple[RiskSource, ...] = get_args(RiskSource)
 Direction = Literal["actor", "chunk", "prior", "value_gradient"]
 DIRECTIONS: tuple[Direction, ...] = get_args(Direction)
@@ -217,8 +220,9 @@ class Guidance:
                 "which resumes a finished checkpoint; value_gradient: a session with object "
                 "poses adds it; or set --guidance.direction actor)"
             )
-        self.warning = None if model is None or config.risk == "q" else model.warning
-        if model is not None and config.risk != "q":
+        reads_warning = config.risk in ("warning", "max")
+        self.warning = model.warning if model is not None and reads_warning else None
+        if model is not None and reads_warning:
             if self.warning is None:
                 raise ConfigError(
                     f"guidance risk {config.risk!r} needs the model's fitted warning "
@@ -298,6 +302,8 @@ class Guidance:
         """``g`` from the configured risk; the warning is low-passed over policy ticks
         (from its first value, as the offline warning is)."""
         c = self.config
+        if c.risk == "none":
+            return 1.0
         g_q = intensity(q_norm, self.tau_g, c.kappa)
         if self.warning is None:
             return g_q

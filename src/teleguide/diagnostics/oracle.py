@@ -90,22 +90,32 @@ def relative_velocity(
 
 
 def joint_velocities(
-    task: str, kin: ArmKinematics, joint_pos: dict[str, np.ndarray], velocity: np.ndarray
+    task: str,
+    kin: ArmKinematics,
+    joint_pos: dict[str, np.ndarray],
+    velocity: np.ndarray,
+    keep_orientation: bool = False,
 ) -> dict[str, np.ndarray]:
     """Joint velocities that move the part at ``velocity`` (m/s, world) relative to its
-    goal, shared equally by the arms that carry it or the goal, tool orientation kept."""
+    goal, shared equally by the arms that carry it or the goal: the least joint motion
+    that moves each tool so (``J_p^+``, the position rows), as the value-gradient direction
+    asks; ``keep_orientation`` holds each tool's orientation too (``J^+`` of the 6-D
+    Jacobian), which asks for larger joint motions that the anisotropic law resists."""
     carriers = CARRIERS[task]
-    share = np.zeros(6)
-    share[:3] = np.asarray(velocity, dtype=float) / len(carriers)
+    share = np.asarray(velocity, dtype=float) / len(carriers)
+    rows = 6 if keep_orientation else 3
+    target = np.zeros(rows)
+    target[:3] = share
     return {
-        side: sign * np.linalg.pinv(kin.jacobian(joint_pos[side])) @ share
+        side: sign * np.linalg.pinv(kin.jacobian(joint_pos[side])[:rows]) @ target
         for side, sign in carriers
     }
 
 
 class OracleDirection:
     """A trained model's critic and warning with the oracle's direction: ``a_assist =
-    a_tele + J^+ v``, ``v`` the oracle's velocity (zero outside the final approach).
+    a_tele + J_p^+ v`` (:func:`joint_velocities`), ``v`` the oracle's velocity (zero
+    outside the final approach).
     Whatever direction the guidance asks for, the oracle's is what it gets: it measures
     the ceiling of a perfect direction, for the examples and benchmarks only.
 
@@ -121,8 +131,10 @@ class OracleDirection:
         window: float = 0.10,
         floor: float = -0.03,
         hold_back: bool = True,
+        keep_orientation: bool = False,
     ) -> None:
         check_name("task with an oracle", task, TASKS)
+        self.keep_orientation = keep_orientation
         self.model, self.task, self.gain, self.cap = model, task, gain, cap
         self.window, self.floor, self.hold_back = window, floor, hold_back
         self.calibration, self.warning = model.calibration, model.warning
@@ -148,7 +160,8 @@ class OracleDirection:
         if v is None:
             return out
         joints = follower_joints(s[self.layout.state])
-        for side, dq in joint_velocities(self.task, self.kin, joints, v).items():
+        mapped = joint_velocities(self.task, self.kin, joints, v, self.keep_orientation)
+        for side, dq in mapped.items():
             out[action_slices()[side]] += dq
         return out
 

@@ -141,6 +141,9 @@ class TrialRecord:
     # Mean intensity over the trial's last second, the final approach: the peg going in,
     # the cup set down. Guidance that helps must be on there, not only after a failure.
     mean_g_final: float = float("nan")
+    # Share of the trial's frames with some leader joint's guidance torque at tau_max: how
+    # often the guidance pushes as hard as it may (0 for the baselines).
+    frac_tau_at_max: float = 0.0
 
     @property
     def key(self) -> str:
@@ -187,6 +190,15 @@ class TrialFrames:
     failure_frame: int | None  # the first irreversible event's frame; None for a success
 
 
+def share_at_bound(torque: np.ndarray, bound: float) -> float:
+    """Share of frames (rows of ``torque``, Nm per joint) with some joint at ``bound``: the
+    guidance torque is clipped there, so a hair under it counts as at it."""
+    torque = np.asarray(torque, dtype=float)
+    if not len(torque):
+        return 0.0
+    return float(np.mean(np.abs(torque).max(axis=1) >= bound * (1 - 1e-6)))
+
+
 def run_trial(job: TrialJob) -> tuple[TrialRecord, TrialFrames | None]:
     """Run one trial (in a worker process); with ``job.record``, its frames come back
     with it."""
@@ -209,8 +221,9 @@ def run_trial(job: TrialJob) -> tuple[TrialRecord, TrialFrames | None]:
         mean_g, above = float(g.mean()), float(np.mean(g > 0.5))
         mean_g_final = float(g[-FINAL_FRAMES:].mean())
         departure = float(np.abs(actor - tele).mean())
+        frac_tau_at_max = share_at_bound(f["assist.tau_guide"], job.guidance.tau_max)
     else:
-        mean_g = above = departure = mean_g_final = 0.0
+        mean_g = above = departure = mean_g_final = frac_tau_at_max = 0.0
     record = TrialRecord(
         task=job.task,
         method=job.method,
@@ -226,6 +239,7 @@ def run_trial(job: TrialJob) -> tuple[TrialRecord, TrialFrames | None]:
         mean_abs_a_minus_a_tele=departure,
         operator_effort=episode.operator_effort,
         mean_g_final=mean_g_final,
+        frac_tau_at_max=frac_tau_at_max,
         cue_yield=job.cue_yield,
         attempts=episode.attempts,
         time_limit=job.time_limit,

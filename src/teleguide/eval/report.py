@@ -58,6 +58,7 @@ def aggregate(trials: list[TrialRecord]) -> dict:
             "frac_g_above_0_5": _mean([r.frac_g_above_0_5 for r in rows]),
             "mean_abs_a_minus_a_tele": _mean([r.mean_abs_a_minus_a_tele for r in rows]),
             "operator_effort": _mean([r.operator_effort for r in rows]),
+            "frac_tau_at_max": _mean([r.frac_tau_at_max for r in rows]),
             "attempts_mean": _mean([r.attempts for r in rows]),
         }
     return {"results": results, "trials": [asdict(r) for r in trials]}
@@ -249,8 +250,9 @@ def write_report(config: EvalConfig, trials: list[TrialRecord]) -> dict:
         "## Beyond the paper",
         "",
         "| task | method | e-stops | attempts | mean g | g over the last second | time g > 0.5 | "
-        "mean abs(a - a_tele) (rad/s) | operator effort (Nm² s) | failure causes |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "mean abs(a - a_tele) (rad/s) | operator effort (Nm² s) | torque at tau_max | "
+        "failure causes |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for task in tasks:
         for method in methods:
@@ -259,7 +261,7 @@ def write_report(config: EvalConfig, trials: list[TrialRecord]) -> dict:
                 f"| {task} | {method} | {e['estops']} | {e['attempts_mean']:.2f} | "
                 f"{e['mean_g']:.2f} | {e['mean_g_final']:.2f} | "
                 f"{e['frac_g_above_0_5']:.0%} | {e['mean_abs_a_minus_a_tele']:.3f} | "
-                f"{e['operator_effort']:.1f} | {e['causes']} |"
+                f"{e['operator_effort']:.1f} | {e['frac_tau_at_max']:.1%} | {e['causes']} |"
             )
     if config.models is not None:
         lines += [

@@ -155,19 +155,22 @@ class GoalValue:
         self.radius = float(radius)  # m: it was fitted where a part is this near its goal
         self._mean, self._std = w["mean"], w["std"]
         members = sorted({k.split(".")[0] for k in w if k.startswith("net")})
-        # Each member's layers, stacked: (members, in, out) weights, (members, 1, out) biases.
-        self._layers = [
-            (
-                np.stack([w[f"{m}.{i}.weight"].T for m in members]),
-                np.stack([w[f"{m}.{i}.bias"][None] for m in members]),
-            )
-            for i in (0, 2, 4)
-        ]
-        if not members or self._layers[0][0].shape[1] != len(self.inputs):
+        if not members or w[f"{members[0]}.0.weight"].shape[1] != len(self.inputs):
             raise CheckpointError(
                 f"goal value reads {len(self.inputs)} inputs; its {len(members)} networks' "
                 "first layers take another number"
             )
+        # The members side by side, so that one observation is a dozen NumPy calls deep:
+        # the first layers as one (in, members * hidden) matrix, the second as a stack of
+        # (hidden, hidden), the heads as rows (members, hidden).
+        self._members = len(members)
+        self._first = np.concatenate([w[f"{m}.0.weight"].T for m in members], axis=1)
+        self._first_b = np.concatenate([w[f"{m}.0.bias"] for m in members])
+        self._second = np.stack([w[f"{m}.2.weight"].T for m in members])
+        self._second_t = np.ascontiguousarray(self._second.transpose(0, 2, 1))
+        self._second_b = np.stack([w[f"{m}.2.bias"][None] for m in members])
+        self._head = np.stack([w[f"{m}.4.weight"][0] for m in members])
+        self._head_b = np.array([w[f"{m}.4.bias"][0] for m in members])[:, None]
 
     @classmethod
     def load(cls, directory: Path | str) -> GoalValue | None:
@@ -189,14 +192,38 @@ class GoalValue:
 
     def success(self, s: np.ndarray) -> np.ndarray:
         """The success probability of each raw observation in ``s`` (B, obs_dim)."""
-        h = (np.asarray(s, dtype=np.float64)[:, self.inputs] - self._mean) / self._std
-        h = np.broadcast_to(h, (len(self._layers[0][0]), *h.shape))  # (members, B, in)
-        for i, (w, b) in enumerate(self._layers):
-            h = np.matmul(h, w) + b
-            if i < len(self._layers) - 1:
-                h = h / (1.0 + np.exp(-np.clip(h, -50, 50)))  # SiLU
-        p = 1.0 / (1.0 + np.exp(-np.clip(h[..., 0], -50, 50)))  # (members, B)
-        return p.mean(axis=0)
+        return self._forward(s)[0].mean(axis=0)
+
+    def success_gradient(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The success probability of each raw observation in ``s`` (B, obs_dim) and its
+        gradient with respect to the observation (B, obs_dim; zero off the inputs), by
+        hand: one forward and one backward pass through the members."""
+        p, (z1, s1, z2, s2) = self._forward(s)
+        # d sigmoid = p (1 - p); SiLU'(z) = sig(z) (1 + z (1 - sig(z))).
+        g = (p * (1.0 - p))[..., None] * self._head[:, None, :]  # (members, B, hidden)
+        g *= s2 * (1.0 + z2 * (1.0 - s2))
+        g = np.matmul(g, self._second_t).transpose(1, 0, 2).reshape(z1.shape)
+        g *= s1 * (1.0 + z1 * (1.0 - s1))
+        gradient = np.zeros(np.shape(s))
+        gradient[:, self.inputs] = (g @ self._first.T) / (self._members * self._std)
+        return p.mean(axis=0), gradient
+
+    def _forward(self, s: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+        """Each member's success probability (members, B), and the hidden layers'
+        pre-activations and sigmoids, for the backward pass."""
+        x = (np.asarray(s, dtype=np.float64)[:, self.inputs] - self._mean) / self._std
+        z1 = x @ self._first + self._first_b  # (B, members * hidden)
+        s1 = _sigmoid(z1)
+        h = (z1 * s1).reshape(len(x), self._members, -1).transpose(1, 0, 2)
+        z2 = np.matmul(h, self._second) + self._second_b  # (members, B, hidden)
+        s2 = _sigmoid(z2)
+        logit = np.matmul(z2 * s2, self._head[:, :, None])[..., 0] + self._head_b
+        return _sigmoid(logit), (z1, s1, z2, s2)
+
+
+def _sigmoid(z: np.ndarray) -> np.ndarray:
+    """The logistic function by tanh, which cannot overflow."""
+    return 0.5 + 0.5 * np.tanh(0.5 * z)
 
 
 class NumpyModel:

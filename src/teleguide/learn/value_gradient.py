@@ -6,25 +6,27 @@ and the kinematics are known. So the direction is the value's gradient along a c
 small displacement of each tool: a Cartesian step ``dx`` of one follower's tool moves its
 joints by ``J^+ [dx; 0]`` (the orientation kept), its leader's by ``S^-1`` of that, and every
 part that hand holds by ``dx``, and the goal-frame features of those parts with them
-(:mod:`teleguide.data.goal_frames`). The value of each displaced state is scored at the
-operator's own command; central differences over ``+-dx`` along x, y and z give each tool's
-gradient, and ``a_assist = a_tele + J_p^+ v`` (the least joint motion that moves the tool at
-``v``) with ``v`` a capped step along it. The
-value is the critic's ``Q~`` at the operator's command, the failure head's ``1 - p^(H)``,
-or the goal value (:mod:`teleguide.learn.goal_value`), a function of the goal-frame
-positions alone (``GuidanceConfig.gradient_value``), which asks for nothing where no part
-is within the radius it was fitted on.
+(:mod:`teleguide.data.goal_frames`). The value is the critic's ``Q~`` at the operator's
+own command, the failure head's ``1 - p^(H)``, or the goal value
+(:mod:`teleguide.learn.goal_value`), a function of the goal-frame positions alone
+(``GuidanceConfig.gradient_value``), which asks for nothing where no part is within the
+radius it was fitted on. The critic's gradient is central differences over ``+-dx`` along
+x, y and z (one batched pass of twelve displaced states); the goal value's is exact, its
+backward pass through the same steps (which move no feature it reads but the parts'). The
+correction is ``a_assist = a_tele + J_p^+ v``, the least joint motion that moves the tool
+at ``v``, a capped step along the gradient.
 
 This is predict-then-assist in the manner of shared autonomy's hindsight optimisation
 (Javdani et al., 2015), with the learned value in place of a known set of goals. What a
 hand holds is read from the state: a body counts as held by the nearest tool whose gripper
 is closed, within :data:`GRASP_RADIUS` of it.
 
-NumPy and MuJoCo (the Jacobians) only; one batched pass of the networks per policy tick.
+NumPy and MuJoCo (the Jacobians) only.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -45,6 +47,8 @@ ACROSS = np.array([1.0, 1.0, 0.0])  # keeps a world vector's horizontal part
 # the exact pseudo-inverse away from singularities, and bounded at them.
 PSEUDOINVERSE_DAMPING = 1e-6
 
+
+Pose = tuple[np.ndarray, np.ndarray]  # a tool's world position (3,) and its Jacobian (6, 7)
 
 GRASP_RADIUS = 0.15  # m from a tool within which a part counts as held by it
 # Gripper closure (0 open, 1 shut) above which a hand holds what is near it: the cup held
@@ -99,6 +103,7 @@ class ValueGradient:
         index = {n: env + i for i, n in enumerate(names)}
         bodies = [n[:-3] for n in names if n.endswith(".qw") and "@" not in n]
         self._bodies = {b: _ids(index[f"{b}.{a}"] for a in "xyz") for b in bodies}
+        self._body_positions = np.array([self._bodies[b] for b in bodies], dtype=np.intp)
         # Each goal-frame relation: its position entries, its part, its goal, and the goal's
         # quaternion entries (None for a site goal, whose frame is the world's).
         self._relations = []
@@ -122,47 +127,55 @@ class ValueGradient:
     def _held(self, s: np.ndarray, tools: Mapping[str, np.ndarray]) -> dict[str, str]:
         """Body -> the side holding it, for one observation."""
         closed = [side for side in SIDES if s[self._gripper[side]] > GRIPPER_CLOSED]
-        held: dict[str, str] = {}
         if not closed:
-            return held
-        for body, entries in self._bodies.items():
-            distance = {side: float(np.linalg.norm(s[entries] - tools[side])) for side in closed}
-            side = min(distance, key=distance.__getitem__)
-            if distance[side] < GRASP_RADIUS:
-                held[body] = side
-        return held
+            return {}
+        offsets = s[self._body_positions][:, None, :] - np.stack([tools[c] for c in closed])
+        distances = np.sqrt(np.einsum("bsk,bsk->bs", offsets, offsets))  # (bodies, closed)
+        nearest = distances.argmin(axis=1)
+        return {
+            body: closed[k]
+            for body, k, d in zip(self._bodies, nearest, distances.min(axis=1), strict=True)
+            if d < GRASP_RADIUS
+        }
 
-    def _tool(self, q: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One arm's tool position (world); the joint motion per unit Cartesian step of its
-        tool with the orientation kept, ``J^+`` of the 6-D Jacobian, its first three columns
-        (7, 3: a displaced state is a consistent one); and the least joint motion per unit
-        tool velocity, ``J_p^+`` of the position rows alone (7, 3: what the correction asks
-        of the operator; holding the orientation too asks for large joint motions that the
-        anisotropic law then resists). Damped solves: a few microseconds, an SVD tens."""
+    def _tool(self, q: np.ndarray, side: str) -> Pose:
+        """One arm's tool position (world) and its geometric Jacobian (6, 7)."""
         position, jacobian = self.kin.fk_jacobian(q)
+        return position + self._bases[side], jacobian
+
+    @staticmethod
+    def _keeping(jacobian: np.ndarray) -> np.ndarray:
+        """The joint motion per unit Cartesian step of the tool with its orientation kept:
+        ``J^+`` of the 6-D Jacobian, its first three columns (7, 3), so that a displaced
+        state is a consistent one. A damped solve: a few microseconds, an SVD tens."""
         gram = jacobian @ jacobian.T
         gram[np.diag_indices(6)] += PSEUDOINVERSE_DAMPING
-        keep = jacobian.T @ np.linalg.solve(gram, IDENTITY6[:, :3])
-        rows = jacobian[:3]
-        gram3 = rows @ rows.T
-        gram3[np.diag_indices(3)] += PSEUDOINVERSE_DAMPING
-        return position + self._bases[side], keep, rows.T @ np.linalg.solve(gram3, IDENTITY3)
+        return jacobian.T @ np.linalg.solve(gram, IDENTITY6[:, :3])
 
-    def _displaced(self, s: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """``(1 + 2 * 3 * len(SIDES), obs_dim)`` observations: ``s`` itself, then each tool
-        moved by ``+step`` along x, y, z, then by ``-step`` (side by side); and each side's
-        ``J_p^+`` (7, 3), for the correction."""
-        step = self.config.gradient_step
-        tools, pinv, least = {}, {}, {}
-        for side in SIDES:
-            tools[side], pinv[side], least[side] = self._tool(s[self._follower[side]], side)
+    @staticmethod
+    def _least(jacobian: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """The least joint motion that moves the tool at ``velocity``: ``J_p^+ v`` of the
+        position rows alone (holding the orientation too asks for large joint motions,
+        which the anisotropic law then resists)."""
+        rows = jacobian[:3]
+        gram = rows @ rows.T
+        gram[np.diag_indices(3)] += PSEUDOINVERSE_DAMPING
+        return rows.T @ np.linalg.solve(gram, velocity)
+
+    def _steps(self, s: np.ndarray, jacobians: Mapping[str, Pose], joints: bool) -> np.ndarray:
+        """What a unit step of each tool changes in ``s``: ``(3 * len(SIDES), obs_dim)``,
+        row ``3 i + k`` for side ``i``'s tool along world axis ``k``: its held parts and
+        their goal-frame features, and its joints where ``joints`` (the goal value reads
+        none). ``jacobians`` are each side's tool position and Jacobian."""
+        tools = {side: position for side, (position, _) in jacobians.items()}
         held = self._held(s, tools)
-        # Row k of a side's block is what a unit step of its tool along axis k changes.
         blocks = []
         for side in SIDES:
             block = np.zeros((3, len(s)))
-            block[:, self._follower[side]] = pinv[side].T
-            block[:, self._leader[side]] = pinv[side].T / self._leader_gain[side]
+            if joints:
+                keep = self._keeping(jacobians[side][1])
+                block[:, self._follower[side]] = keep.T
+                block[:, self._leader[side]] = keep.T / self._leader_gain[side]
             moved = {b for b, h in held.items() if h == side}
             for body in moved:
                 block[:, self._bodies[body]] += IDENTITY3
@@ -173,14 +186,29 @@ class ValueGradient:
                         IDENTITY3 if quat is None else quat_matrix(s[quat])
                     )
             blocks.append(block)
-        change = step * np.concatenate(blocks)
-        return np.concatenate([s[None], s + change, s - change]), least
+        return np.concatenate(blocks)
 
-    def _values(self, s: np.ndarray, q: np.ndarray, p: np.ndarray | None) -> np.ndarray:
-        """The configured value of observations ``s``, from the critic's raw scores ``q``
-        and the failure head's ``p`` there."""
-        if self.goal_value is not None and self.config.gradient_value == "goal":
-            return self.goal_value.success(s)
+    def _gradients(self, s: np.ndarray, a: np.ndarray, jacobians: Mapping[str, Pose]) -> np.ndarray:
+        """Each tool's value gradient (value per metre, world frame; ``3 * len(SIDES)``) at
+        one observation ``s``. The goal
+        value's is exact (its backward pass through the steps); the critic's and the
+        failure head's are central differences over ``+-gradient_step``, scored at the
+        operator's command ``a`` (one batched pass)."""
+        goal = self.goal_value if self.config.gradient_value == "goal" else None
+        if goal is not None:
+            return self._steps(s, jacobians, joints=False) @ goal.success_gradient(s[None])[1][0]
+        steps = self._steps(s, jacobians, joints=True)
+        h = self.config.gradient_step * steps
+        displaced = np.concatenate([s + h, s - h])
+        commands = np.repeat(a[None], len(displaced), axis=0)
+        q_d, p_d, _ = self.model.evaluate(displaced, commands, True, self.model.directions[0])
+        values = self._values(q_d, p_d)
+        n = len(steps)
+        return (values[:n] - values[n:]) / (2 * self.config.gradient_step)
+
+    def _values(self, q: np.ndarray, p: np.ndarray | None) -> np.ndarray:
+        """The configured critic value (``q`` or ``aux``) from the critic's raw scores
+        ``q`` and the failure head's ``p``."""
         if self.config.gradient_value == "aux":
             if p is None:
                 raise ConfigError("the model gave no failure probability")
@@ -191,32 +219,31 @@ class ValueGradient:
     def step(
         self, s: np.ndarray, a: np.ndarray
     ) -> tuple[float, float | None, dict[str, np.ndarray], np.ndarray]:
-        """At one raw observation ``s`` and command ``a``, from one pass of the networks:
-        the critic's score and the failure probability of ``(s, a)``, each tool's value
-        gradient (value per metre, world frame), and the joint-velocity correction."""
+        """At one raw observation ``s`` and command ``a``: the critic's score and the
+        failure probability of ``(s, a)``, each tool's value gradient (value per metre,
+        world frame; empty where the goal value does not cover ``s``), and the
+        joint-velocity correction."""
         c = self.config
-        displaced, pinv = self._displaced(np.asarray(s, dtype=np.float64))
-        # The goal value alone reads the displaced states: the critic scores the frame.
-        goal = self.goal_value if c.gradient_value == "goal" else None
-        rows = 1 if goal is not None else len(displaced)
-        commands = np.repeat(np.asarray(a, dtype=np.float64)[None], rows, axis=0)
-        q, p, _ = self.model.evaluate(displaced[:rows], commands, True, self.model.directions[0])
-        values = self._values(displaced, q, p)
-        n = 3 * len(SIDES)
-        diff = (values[1 : 1 + n] - values[1 + n :]) / (2 * c.gradient_step)
-        gradients = {side: diff[3 * i : 3 * i + 3] for i, side in enumerate(SIDES)}
+        s64, a64 = np.asarray(s, dtype=np.float64), np.asarray(a, dtype=np.float64)
+        q, p, _ = self.model.evaluate(s64[None], a64[None], True, self.model.directions[0])
+        score, failure = float(q[0]), None if p is None else float(p[0])
         correction = np.zeros(self.act_dim)
-        if goal is not None and not goal.covers(displaced[:1])[0]:  # outside where it was fitted
-            return float(q[0]), None if p is None else float(p[0]), gradients, correction
+        goal = self.goal_value if c.gradient_value == "goal" else None
+        if goal is not None and not goal.covers(s64[None])[0]:  # outside where it was fitted
+            return score, failure, {}, correction
+        jacobians = {side: self._tool(s64[self._follower[side]], side) for side in SIDES}
+        diff = self._gradients(s64, a64, jacobians)
+        gradients = {side: diff[3 * i : 3 * i + 3] for i, side in enumerate(SIDES)}
         for side, grad in gradients.items():
             if not c.gradient_vertical:
                 grad = grad * ACROSS
-            norm = float(np.linalg.norm(grad))
-            if not np.isfinite(norm) or norm == 0.0:
+            norm = math.sqrt(float(grad @ grad))
+            if not math.isfinite(norm) or norm == 0.0:
                 continue  # a flat or broken value asks for nothing
             speed = c.gradient_cap * min(1.0, norm / c.gradient_saturation)
-            correction[self._slices[side]] += pinv[side] @ (speed * grad / norm)
-        return float(q[0]), None if p is None else float(p[0]), gradients, correction
+            velocity = (speed / norm) * grad
+            correction[self._slices[side]] += self._least(jacobians[side][1], velocity)
+        return score, failure, gradients, correction
 
     def correction(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:
         """The joint-velocity correction (action units) of one observation."""
