@@ -51,6 +51,7 @@ from teleguide.sim.episode import episode_frames
 from teleguide.sim.rollout import run_episode, with_direction
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks import get_task
+from teleguide.strict_json import finite_or_none
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,7 @@ class Args:
     fresh_seed: int = 61_000
     draws: int = 2000  # bootstrap resamples
     workers: int = 2
+    json: Path | None = None  # also write every row here (what the rescue plot reads)
 
 
 @dataclass(frozen=True)
@@ -82,15 +84,18 @@ class Split:
 
 
 def _directions(model: NumpyModel) -> list[tuple[str, str, GuidanceConfig]]:
-    """(label, direction, guidance) of every direction to score."""
-    base = GuidanceConfig()
-    out = [(d, d, base) for d in model.directions]
-    out.append(("value_gradient (Q~)", "value_gradient", replace(base, direction="value_gradient")))
-    aux = replace(base, direction="value_gradient", gradient_value="aux")
-    out.append(("value_gradient (1 - p^H)", "value_gradient", aux))
+    """(label, direction, guidance) of every direction to score: the value gradients with
+    their vertical part (the rows the docs' tables were first measured with), and the
+    default guidance's, across only, where the model has a goal value."""
+    base = GuidanceConfig(direction="value_gradient", gradient_value="q", gradient_vertical=True)
+    out = [(d, d, replace(base, direction=d)) for d in model.directions]
+    out.append(("value_gradient (Q~)", "value_gradient", base))
+    out.append(("value_gradient (1 - p^H)", "value_gradient", replace(base, gradient_value="aux")))
     if model.goal_value is not None:
-        goal = replace(base, direction="value_gradient", gradient_value="goal")
+        goal = replace(base, gradient_value="goal")
         out.append(("value_gradient (goal value)", "value_gradient", goal))
+        default = GuidanceConfig()
+        out.append(("default (goal value, across only)", default.direction, default))
     return out
 
 
@@ -161,8 +166,7 @@ def alarm_frames(model: NumpyModel, split: Split, fps: float) -> np.ndarray:
     return smoothed[split.approach.rows] > warning.threshold
 
 
-def _cells(values: np.ndarray, episodes: np.ndarray, draws: int) -> str:
-    s = summary(values, episodes, draws)
+def _cells(s: dict[str, float]) -> str:
     if s["frames"] == 0:
         return "- | -"
     return f"{s['mean']:+.2f} [{s['low']:+.2f}, {s['high']:+.2f}] | {s['positive']:.0%}"
@@ -186,6 +190,7 @@ def main(args: Args) -> None:
     )
     print("| direction | split | frames | 3-D | across |")
     print("|---|---|---|---|---|")
+    rows = []
     for label, direction, config in _directions(model):
         scorer = with_direction(model, get_task(args.task), config)
         for name, split in splits.items():
@@ -207,8 +212,13 @@ def main(args: Args) -> None:
             else:
                 groups[f"{name}, away from the usual goal"] = away_from_usual(a, usual)
             for group, mask in groups.items():
-                cells = [_cells(x[mask], ep[mask], args.draws) for x in (full, lateral)]
-                print(f"| {label} | {group} | {int(mask.sum())} | {cells[0]} | {cells[1]} |")
+                s3, s2 = (summary(x[mask], ep[mask], args.draws) for x in (full, lateral))
+                print(f"| {label} | {group} | {int(mask.sum())} | {_cells(s3)} | {_cells(s2)} |")
+                rows.append(
+                    {"task": args.task, "direction": label, "split": group, "3d": s3, "across": s2}
+                )
+    if args.json is not None:
+        args.json.write_text(json.dumps(finite_or_none(rows), indent=1) + "\n")
 
 
 if __name__ == "__main__":

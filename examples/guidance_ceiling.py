@@ -45,10 +45,8 @@ class Args:
     window: float = 0.10  # m above the goal where the correction starts
     floor: float = -0.03  # m, where it stops: 3 cm into the hole, where a peg jams
     hold_back: bool = True  # the oracle's vertical part (False: lateral only)
-    # Map the oracle's motion holding each tool's orientation (J^+ of the 6-D Jacobian)
-    # rather than by the least joint motion (J_p^+), as the first ceiling rows were.
-    keep_orientation: bool = False
-    workers: int = 2
+    keep_orientation: bool = False  # map by J^+ (orientation held), as the first rows did
+    workers: int = 2  # processes
 
 
 Config = tuple[str, Law, float, str]  # (name, law, K_max, intensity)

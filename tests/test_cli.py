@@ -46,7 +46,7 @@ def _refusal(args: list[str], cwd) -> str:
         (["evaluate", "--skills", "wizard"], "unknown skill 'wizard'; expected one of expert"),
         (["train", "--dataset", "d", "--out", "o", "--steps", "0"], "LearnConfig.steps must be"),
         (["evaluate", "--methods", "ours"], "method ours needs --models"),
-        (["evaluate", "--guidance.K-min", "2"], "GuidanceConfig needs 0 <= K_min <= K_max"),
+        (["evaluate", "--guidance.K-min", "20"], "GuidanceConfig needs 0 <= K_min <= K_max"),
         (["inspect", "no_such_dataset"], "no_such_dataset"),
         (["collect", "--task", "peg_insert", "--method", "ours"], "ours needs --model"),
         (

@@ -134,7 +134,7 @@ def test_every_law_and_the_fitted_warning_run_in_closed_loop(tiny_model, law):
     paper = run_episode(
         "peg_insert", "ours_paper", "novice", 3, model=tiny_model, guidance=guidance
     )
-    attractor = GuidanceConfig(law="attractor", direction="actor", K_max=1.0)
+    attractor = GuidanceConfig(law="attractor", risk="q", direction="actor", K_max=1.0)
     default = run_episode("peg_insert", "ours", "novice", 3, model=tiny_model, guidance=attractor)
     np.testing.assert_array_equal(
         paper.frames["assist.tau_guide"], default.frames["assist.tau_guide"]
@@ -159,7 +159,7 @@ def test_the_chunk_directions_run_in_closed_loop_and_the_paper_row_ignores_them(
     config = tiny_learn(steps=20, log_every=5, save_every=10, chunk_frames=3, chunk_steps=15)
     train(collected, tmp_path / "chunk", config, progress=False)
     model = tmp_path / "chunk"
-    actor_config = GuidanceConfig(direction="actor", law="attractor", K_max=1.0)
+    actor_config = GuidanceConfig(direction="actor", law="attractor", risk="q", K_max=1.0)
     actor = run_episode("peg_insert", "ours", "novice", 3, model=model, guidance=actor_config)
     for direction in ("chunk", "prior"):
         guidance = replace(actor_config, direction=direction)

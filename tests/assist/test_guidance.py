@@ -176,7 +176,7 @@ def test_no_model_means_no_torque():
     law=st.sampled_from(LAWS),
 )
 def test_transparent_when_safe_only_damping(margin, tau, dq, action, law):
-    config = GuidanceConfig(K_min=0.0, law=law)
+    config = GuidanceConfig(K_min=0.0, law=law, risk="q")
     q_norm = min(tau + margin, 1.0)
     g = Guidance(StubModel(q_norm, action, tau=tau), config, SLICES, GAINS)
     dq = np.reshape(dq, (2, 7))
@@ -268,7 +268,7 @@ def test_the_warning_sets_no_intensity_under_its_alarm_and_a_rising_one_above():
     assert below == 0.0 and at == 0.0 and 0.0 < above < higher < 1.0
     assert above == warning_intensity(0.4, 0.2, config.kappa_warning)
     # Q~ = 1 says safe: with the paper's risk the same frames get no guidance.
-    assert max(_intensities(GuidanceConfig(), model, [0.1, 0.8])) == 0.0
+    assert max(_intensities(GuidanceConfig(risk="q"), model, [0.1, 0.8])) == 0.0
 
 
 def test_the_warning_is_low_passed_from_its_first_value():
@@ -293,7 +293,7 @@ def test_max_takes_the_larger_intensity():
 def test_no_risk_means_full_intensity_whatever_the_score():
     safe = StubModel(1.0, np.zeros(16))  # Q~ = 1: the paper's risk gives g = 0 here
     assert _intensities(GuidanceConfig(risk="none"), safe, [0.0, 0.9]) == [1.0, 1.0]
-    assert max(_intensities(GuidanceConfig(), safe, [0.0, 0.9])) == 0.0
+    assert max(_intensities(GuidanceConfig(risk="q"), safe, [0.0, 0.9])) == 0.0
     with pytest.raises(ConfigError, match="none"):
         GuidanceConfig(risk="sometimes")  # type: ignore[arg-type]
 

@@ -4,6 +4,7 @@ row per direction and split; a shifted-goal episode really has its goal moved.""
 from __future__ import annotations
 
 import importlib.util
+import json
 import sys
 from pathlib import Path
 
@@ -22,14 +23,27 @@ def _script():
     return module
 
 
-def test_it_prints_every_direction_on_every_split(tiny_model, capsys):
+def test_it_prints_every_direction_on_every_split(tiny_model, capsys, tmp_path):
     script = _script()
-    script.main(script.Args("peg_insert", tiny_model, shifted=1, fresh=1, draws=50, workers=1))
+    rows = tmp_path / "rows.json"
+    args = script.Args("peg_insert", tiny_model, shifted=1, fresh=1, draws=50, workers=1, json=rows)
+    script.main(args)
     out = capsys.readouterr().out
-    for label in ("actor", "chunk", "prior", "value_gradient (Q~)", "value_gradient (goal value)"):
+    labels = (
+        "actor",
+        "chunk",
+        "prior",
+        "value_gradient (Q~)",
+        "value_gradient (goal value)",
+        "default (goal value, across only)",
+    )
+    for label in labels:
         assert f"| {label} | held-out |" in out
         assert f"| {label} | fresh |" in out
         assert f"| {label} | shifted goal |" in out
+    written = json.loads(rows.read_text())  # the same rows, for the rescue plot
+    assert {(r["direction"], r["split"]) for r in written} >= {(d, "fresh") for d in labels}
+    assert all(set(r["3d"]) >= {"mean", "low", "high", "frames"} for r in written)
 
 
 def test_a_shifted_goal_moves_the_cup_target_and_the_pegs_hole():

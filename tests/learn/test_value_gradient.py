@@ -77,7 +77,9 @@ def _state(offset_xy=(0.012, -0.008), closed=1.0) -> np.ndarray:
 
 
 def _direction(value=None, **changes) -> ValueGradient:
-    config = replace(GuidanceConfig(direction=DIRECTION), **changes)
+    """The direction on the stand-in critic's ``Q~``, vertical included unless changed."""
+    base = GuidanceConfig(direction=DIRECTION, gradient_value="q", gradient_vertical=True)
+    config = replace(base, **changes)
     return ValueGradient(OffsetValue(value), NAMES, BASES, GAINS, config, KIN)
 
 

@@ -76,10 +76,11 @@ class GuidanceConfig:
     """Algorithm 2's parameters, with the paper's names (leader joints are small servos)."""
 
     K_min: float = 0.0  # Nm s/rad, stiffness of the velocity attractor when safe
-    # Nm s/rad, when the score says failure: 0.5, chosen with the law and the direction
-    # below (docs/results/assistance.md, "Assistance chosen on validation operators"). The paper's
-    # row (ours_paper) keeps the 1 it was built with.
-    K_max: float = 0.5
+    # Nm s/rad, at full intensity: 15 with the anisotropic law, chosen with the law and the
+    # direction below (docs/results/directions.md). The paper's row (ours_paper) keeps the
+    # 1 it was built with; the station's pose-free choice (teleguide.hw.assist) the 0.5 of
+    # the attractor.
+    K_max: float = 15.0
     D_0: float = 0.02  # Nm s/rad, constant damping
     tau_max: float = 0.8  # Nm per joint
     tau_rate: float = 15.0  # Nm/s per joint
@@ -95,35 +96,38 @@ class GuidanceConfig:
     # "actor", the paper's (the model's actor, trained with LearnConfig.actor_objective),
     # "chunk", the chunk critic's choice among the behaviour prior's draws and the
     # operator's own command (a model trained with LearnConfig.chunk_frames > 0;
-    # learn/chunk.py), or "prior", that prior's mean unranked (the control for what the
-    # ranking adds). The attractor toward the prior's mean at K_max 0.5, chosen on
-    # validation operators (seeds 70000-70019, four tasks, docs/results/assistance.md) among the
-    # points that meet the policy tick's latency goal: ours completed 57 of 80 trials
-    # against factr's 50 (10 rescued, 3 lost). The chunk critic's ranking did as well on
-    # average over K_max (59 at 1, 53 at 0.5) but misses the policy tick's latency goal
-    # (p99 about 220 us, the actor's about 90; benchmarks/assist_latency.py);
-    # the attractor with the actor lost 14 and rescued 8, and the anisotropic law with
-    # it, the choice before, completed 54. (ours_paper keeps the attractor and the actor.)
-    law: Law = "attractor"
-    risk: RiskSource = "q"  # what sets the intensity g (module docstring)
-    direction: Direction = "prior"
+    # learn/chunk.py), "prior", that prior's mean unranked, or "value_gradient", a step
+    # up the learned value's slope along each tool (teleguide.learn.value_gradient).
+    # Chosen on validation operators (seeds 70000-70079, 80 pairs per task,
+    # docs/results/directions.md): the anisotropic law at K_max 15 toward the goal value's
+    # slope, across only, at g = 1 wherever the goal value covers the state (risk "none").
+    # Against factr it rescued 30 trials and lost 19 over the four tasks (peg 7 / 6, cup
+    # 14 / 4, pen 6 / 5, box 3 / 4), chosen among five settings on peg and cup. Intensity
+    # from Q~ or the warning was level with factr (15 / 17, 11 / 9); the attractor toward
+    # the prior's mean at K_max 0.5, the choice before, needs no object poses and stays the
+    # station's (teleguide.hw.assist.STATION_GUIDANCE). ours_paper keeps the attractor, the
+    # actor and Q~.
+    law: Law = "anisotropic"
+    risk: RiskSource = "none"  # what sets the intensity g (module docstring)
+    direction: Direction = "value_gradient"
     # Slope of g per unit of logit of the warning above its alarm: g reaches 0.46 at odds
     # e times the alarm's, 0.76 at e^2 (with "warning" or "max").
     kappa_warning: float = 1.0
     # The "value_gradient" direction (teleguide.learn.value_gradient): the learned value's
-    # gradient along a consistent displacement of each tool, by central differences of
-    # gradient_step (m); the correction moves the tool at up to gradient_cap (m/s), reached
-    # where the value changes by gradient_saturation per metre; the value is the critic's
+    # gradient along a consistent displacement of each tool (the critic's by central
+    # differences of gradient_step, m; the goal value's exact); the correction moves the
+    # tool at up to gradient_cap (m/s), reached where the value changes by
+    # gradient_saturation per metre; the value is the critic's
     # Q~ at the operator's command ("q"), the failure head's 1 - p^(H) ("aux"), or the goal
     # value, the success probability of the goal-frame positions alone ("goal";
     # teleguide.learn.goal_value, trained with LearnConfig.goal_value_steps > 0).
     gradient_step: float = 0.005
     gradient_cap: float = 0.03
     gradient_saturation: float = 10.0
-    gradient_value: GradientValue = "q"
+    gradient_value: GradientValue = "goal"
     # False: the correction moves the tools across only (the gradient's vertical part
     # dropped), as the lateral oracle of the ceiling does.
-    gradient_vertical: bool = True
+    gradient_vertical: bool = False
 
     def __post_init__(self) -> None:
         check_name("guidance law", self.law, LAWS)

@@ -26,9 +26,8 @@ class PipelineConfig:
     episodes: int = 80  # collected per task
     trials: int = 10  # evaluated per task and method
     methods: tuple[str, ...] = ("human", "gello", "vr", "factr", "ours")
-    # No goal value: none of the pipeline's methods reads it (the value_gradient direction
-    # with gradient_value "goal" does), and it would add its minutes to the demo's.
-    learn: LearnConfig = LearnConfig(steps=2000, bf16=True, save_every=500, goal_value_steps=0)
+    # With the goal value, which ours's direction follows (GuidanceConfig.gradient_value).
+    learn: LearnConfig = LearnConfig(steps=2000, bf16=True, save_every=500)
     seed: int = 0
     out: Path = Path("runs/demo")
     workers: int = 2

@@ -6,6 +6,10 @@ model for it must be trained without ``observation.environment_state``
 (``--observation-keys observation.state observation.contact_torque``, e.g. on a dataset
 from ``teleguide collect-hw``). :func:`station_model` refuses any other before the arms
 move. The guidance's own watchdog takes its torque to zero if policy ticks stop.
+
+Without poses there is no goal value to follow, so the station's guidance is the choice
+made before the goal value existed: the attractor toward the behaviour prior's mean at
+``K_max`` 0.5, set by ``Q~`` (:data:`STATION_GUIDANCE`).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from teleguide.assist.guidance import GuidanceConfig
 from teleguide.assist.model import AssistModel
 from teleguide.data.history import LiveObservation
 from teleguide.data.schema import (
@@ -29,6 +34,10 @@ from teleguide.teleop.methods import Guided
 from teleguide.teleop.session import Frame
 
 NO_POSES = np.zeros(0)  # the station's object features: none
+# The choice made on validation operators before the goal value (57 of 80 against factr's
+# 50, seeds 70000-70019, docs/results/assistance.md), with simulated models that read poses:
+# a direction that needs none. A pose-free model has not been validated in closed loop.
+STATION_GUIDANCE = GuidanceConfig(law="attractor", risk="q", direction="prior", K_max=0.5)
 
 
 def station_model(path: Path | str) -> NumpyModel:

@@ -27,7 +27,7 @@ from teleguide.assist.guidance import Guidance, GuidanceConfig
 from teleguide.assist.model import AssistModel
 from teleguide.data.schema import action_slices
 from teleguide.errors import ConfigError, HardwareError
-from teleguide.hw.assist import PolicyTick, check_station_model
+from teleguide.hw.assist import STATION_GUIDANCE, PolicyTick, check_station_model
 from teleguide.hw.dynamixel.calibration import load as load_calibration
 from teleguide.hw.dynamixel.config_dynamixel import DynamixelLeaderConfig
 from teleguide.hw.rate import RateKeeper, RateReport
@@ -123,7 +123,7 @@ def run_station(
     duration: float,
     policy_hooks: Sequence[PolicyHook] = (),
     model: AssistModel | None = None,
-    guidance: GuidanceConfig = GuidanceConfig(),
+    guidance: GuidanceConfig = STATION_GUIDANCE,
 ) -> RateReport:
     """Teleoperate for ``duration`` seconds (see the module), or until a policy hook
     returns True; the rate keeper's report. The hooks see every frame, the objects the

@@ -80,17 +80,17 @@ class ValueGradient:
         goal_value: GoalValue | None = None,
     ) -> None:
         self.model, self.config, self.goal_value = model, config, goal_value
-        if config.gradient_value == "goal" and goal_value is None:
-            raise ConfigError(
-                "gradient value 'goal' needs the model's goal value (goal_value.safetensors, "
-                "written by teleguide train with --goal-value-steps > 0 on a dataset whose "
-                "object features have goal frames); this model has none"
-            )
         keys = model.observation_keys
         if STATE not in keys or ENVIRONMENT not in keys:
             raise ConfigError(
                 f"the {DIRECTION} direction moves the tools and the parts they hold: the model "
                 f"must read {STATE} and {ENVIRONMENT}; it reads {list(keys)}"
+            )
+        if config.gradient_value == "goal" and goal_value is None:
+            raise ConfigError(
+                "gradient value 'goal' needs the model's goal value (goal_value.safetensors, "
+                "written by teleguide train with --goal-value-steps > 0 on a dataset whose "
+                "object features have goal frames); this model has none"
             )
         names = list(environment_names)
         start = {k: observation_size(keys[:i], len(names)) for i, k in enumerate(keys)}
