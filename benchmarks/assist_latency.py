@@ -4,12 +4,13 @@ The policy tick is the observation built from the leader/follower readings and o
 features, the actor and both critics from the NumPy export (the default network size of
 :class:`LearnConfig`), the score's normalisation, the intensity and the leader reference
 mapping. The servo tick is the impedance law with its filter and limits. 10k calls each;
-goals p99 <= 150 us (policy) and <= 15 us (servo). The policy tick is also timed with
-3x256 networks, with the actor's direction, with the chunk direction (the chunk critic
-ranking the operator's command, the prior's mean and 16 draws) and with the value-gradient
-direction (twelve displaced states, on ``peg_insert``'s object features) beside the
-default (the prior's mean), side by side. The last two lines read ``policy tick p99 us:
-<n>`` and ``servo tick p99 us: <n>``, for the default networks.
+goals p99 <= 150 us (policy) and <= 15 us (servo). The default is ``ours``'s guidance: the
+goal value's slope on ``peg_insert``'s object features (its forward and backward pass, two
+Jacobians, the critic's score). Beside it, side by side: the station's direction (the
+prior's mean), the actor's with 3x128 and 3x256 networks, the chunk direction (the chunk
+critic ranking the operator's command, the prior's mean and 16 draws), the prior with the
+features with memory, and the critic's value gradient (twelve displaced states). The last
+two lines read ``policy tick p99 us: <n>`` and ``servo tick p99 us: <n>``, for the default.
 """
 
 from __future__ import annotations
@@ -47,9 +48,12 @@ from teleguide.sim.tasks import get_task
 GRADIENT_TASK = "peg_insert"  # the value_gradient row's task: its object features
 
 
-def _guidance(config: LearnConfig, env_dim: int, direction: str) -> tuple[Guidance, int]:
+def _guidance(
+    config: LearnConfig, env_dim: int, direction: str, gradient: str = "goal"
+) -> tuple[Guidance, int]:
     """Guidance on an exported model of ``config``'s size (with its chunk direction when
-    ``config.chunk_frames``) toward ``direction``, and its weight bytes."""
+    ``config.chunk_frames``) toward ``direction`` (``value_gradient`` of the ``gradient``
+    value), and its weight bytes."""
     obs_dim, act_dim = observation_size(config.observation_keys, env_dim), 16
     torch.manual_seed(0)
     model = Model(
@@ -75,15 +79,14 @@ def _guidance(config: LearnConfig, env_dim: int, direction: str) -> tuple[Guidan
         )
         bundle = NumpyModel.load(tmp)
     assisting: AssistModel = bundle
-    if direction not in ("value_gradient", "value_gradient_goal"):
+    if direction != "value_gradient":
         guidance_config = GuidanceConfig(direction=direction)  # type: ignore[arg-type]
-    else:  # on the peg task's object features
-        guidance_config = GuidanceConfig(direction="value_gradient")
-        if direction == "value_gradient_goal":
+    else:  # on the peg task's object features, with a goal value where gradient says so
+        guidance_config = GuidanceConfig(direction="value_gradient", gradient_value=gradient)
+        if gradient == "goal":
             names = get_task(GRADIENT_TASK).feature_names()
             inputs = goal_inputs(config.observation_keys, names)
             bundle.goal_value = _goal_value(inputs, config.goal_value_members)
-            guidance_config = replace(guidance_config, gradient_value="goal")
         assisting = with_direction(bundle, get_task(GRADIENT_TASK), guidance_config)
     guidance = Guidance(
         assisting, guidance_config, action_slices(), {s: np.ones(N_JOINTS) for s in SIDES}
@@ -140,26 +143,27 @@ def main(calls: int = 10_000) -> None:
     gradient_dim = len(get_task(GRADIENT_TASK).feature_names())
     dq = {s: rng.normal(size=7) * 0.1 for s in SIDES}
     ticks = {}
-    # name -> (network size, direction, object features); "default" is GuidanceConfig()'s
-    # direction.
+    # name -> (network size, direction, value_gradient's value, object features); "default"
+    # is GuidanceConfig()'s, ours's: the goal value's slope on the peg's object features.
     sizes = {
-        "default": (default, GuidanceConfig().direction, 14),
-        "chunk": (default, "chunk", 14),
-        "actor": (LearnConfig(chunk_frames=0), "actor", 14),
-        "3x256": (LearnConfig(hidden=256, depth=3, chunk_frames=0), "actor", 14),
-        # The default observation and the features with memory, updated at every tick.
+        "default": (LearnConfig(chunk_frames=0), "value_gradient", "goal", gradient_dim),
+        # The station's (no object poses): the behaviour prior's mean.
+        "prior": (default, "prior", "", 14),
+        "chunk": (default, "chunk", "", 14),
+        "actor": (LearnConfig(chunk_frames=0), "actor", "", 14),
+        "3x256": (LearnConfig(hidden=256, depth=3, chunk_frames=0), "actor", "", 14),
+        # The prior and the features with memory, updated at every tick.
         "memory": (
             replace(default, observation_keys=(*default.observation_keys, *HISTORY_KEYS)),
-            GuidanceConfig().direction,
+            "prior",
+            "",
             14,
         ),
         # Twelve displaced states through both critics, and two Jacobians, per tick.
-        "value_gradient": (LearnConfig(chunk_frames=0), "value_gradient", gradient_dim),
-        # The same with the goal value: one critic pass, the goal value on the thirteen.
-        "value_gradient_goal": (LearnConfig(chunk_frames=0), "value_gradient_goal", gradient_dim),
+        "value_gradient_q": (LearnConfig(chunk_frames=0), "value_gradient", "q", gradient_dim),
     }
-    for name, (config, direction, env_dim) in sizes.items():
-        guidance, weight_bytes = _guidance(config, env_dim, direction)
+    for name, (config, direction, gradient, env_dim) in sizes.items():
+        guidance, weight_bytes = _guidance(config, env_dim, direction, gradient or "goal")
         environment = rng.normal(size=env_dim)
 
         observe = LiveObservation(guidance.model.observation_keys)  # as a session does
@@ -176,9 +180,9 @@ def main(calls: int = 10_000) -> None:
         if name == "default":
             servo = servo_times
         assert guidance.faults == 0
-    # The machine's own jitter: a pure-Python spin of the default policy tick's median
+    # The machine's own jitter: a pure-Python spin of the station's policy tick's median
     # length has no memory traffic, so its tail is interruptions alone.
-    spin_us = float(np.median(ticks["default"][0]) * 1e6)
+    spin_us = float(np.median(ticks["prior"][0]) * 1e6)
 
     def spin():
         end = time.perf_counter() + spin_us * 1e-6
@@ -198,10 +202,8 @@ def main(calls: int = 10_000) -> None:
     draws = default.chunk_candidates
     print(f"policy tick p99, chunk direction ({draws} draws): {p99['chunk']:.1f} us")
     print(f"policy tick p99, with the features with memory: {p99['memory']:.1f} us")
-    print(f"policy tick p99, value_gradient direction: {p99['value_gradient']:.1f} us")
-    print(
-        f"policy tick p99, value_gradient with the goal value: {p99['value_gradient_goal']:.1f} us"
-    )
+    print(f"policy tick p99, the station's (the prior's mean): {p99['prior']:.1f} us")
+    print(f"policy tick p99, value_gradient of Q~: {p99['value_gradient_q']:.1f} us")
     print("goals: policy tick p99 <= 150 us, servo tick p99 <= 15 us")
     print(f"policy tick p99 us: {p99['default']:.1f}")
     print(f"servo tick p99 us: {np.percentile(servo * 1e6, 99):.1f}")
