@@ -37,6 +37,7 @@ class Args:
     agreement: tuple[Path, ...]  # direction_agreement.py --json files, one per task
     pairs: tuple[str, ...]  # "agreement label=sweep.json#point"
     split: str = "fresh"  # the agreement split the x axis reads
+    column: str = "across"  # "3d" or "across" (the horizontal parts alone)
     out: Path = Path("rescues_vs_agreement.png")
 
 
@@ -63,10 +64,12 @@ def _pair(spec: str) -> tuple[str, Path, str]:
 
 def points(args: Args) -> list[Point]:
     """Every (direction, task) that has both an agreement row and a closed-loop row."""
+    if args.column not in ("3d", "across"):
+        raise ConfigError(f"--column {args.column!r}: choose 3d or across")
     agreement = {}
     for path in args.agreement:
         for row in json.loads(path.read_text()):
-            agreement[(row["direction"], row["task"], row["split"])] = row["3d"]
+            agreement[(row["direction"], row["task"], row["split"])] = row[args.column]
     out = []
     for spec in args.pairs:
         label, path, point = _pair(spec)
@@ -86,7 +89,10 @@ def points(args: Args) -> list[Point]:
 
 def main(args: Args) -> None:
     found = points(args)
-    print(f"| direction | task | cosine with the oracle ({args.split}) | rescued / lost | net |")
+    print(
+        f"| direction | task | cosine with the oracle ({args.split}, {args.column}) "
+        "| rescued / lost | net |"
+    )
     print("|---|---|---|---|---|")
     for p in found:
         print(
@@ -109,7 +115,7 @@ def main(args: Args) -> None:
                         xytext=(4, 4), textcoords="offset points")  # fmt: skip
     ax.axhline(0.0, color="grey", lw=0.8)
     ax.axvline(0.0, color="grey", lw=0.8)
-    ax.set_xlabel(f"mean cosine with the oracle ({args.split} frames, 95% interval)")
+    ax.set_xlabel(f"mean cosine with the oracle ({args.split}, {args.column}; 95% interval)")
     ax.set_ylabel("net rescues against factr (rescued - lost)")
     ax.legend()
     fig.tight_layout()

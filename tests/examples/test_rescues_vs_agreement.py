@@ -9,12 +9,15 @@ from teleguide.errors import ConfigError
 
 
 def _files(tmp_path):
-    rows = [
-        {"task": t, "direction": d, "split": "fresh", "3d": {"mean": m, "low": m - 0.1,
-         "high": m + 0.1, "frames": 10}}
-        for t, d, m in (("peg_insert", "prior", -0.2), ("peg_insert", "vg", 0.6),
-                        ("cup_handover", "vg", 0.8))
-    ]  # fmt: skip
+    rows = []
+    for task, direction, m in (
+        ("peg_insert", "prior", -0.2),
+        ("peg_insert", "vg", 0.6),
+        ("cup_handover", "vg", 0.8),
+    ):
+        s = {"mean": m, "low": m - 0.1, "high": m + 0.1, "frames": 10}
+        rows.append({"task": task, "direction": direction, "split": "fresh", "3d": s,
+                     "across": {**s, "mean": m + 0.05}})  # fmt: skip
     agreement = tmp_path / "agreement.json"
     agreement.write_text(json.dumps(rows))
     sweep = tmp_path / "sweep.json"
@@ -31,7 +34,8 @@ def test_each_direction_gets_its_agreement_and_its_rescues(load_example, tmp_pat
     example = load_example("rescues_vs_agreement")
     agreement, sweep = _files(tmp_path)
     out = tmp_path / "plot.png"
-    args = example.Args((agreement,), (f"prior={sweep}#p1", f"vg={sweep}#p2"), out=out)
+    pairs = (f"prior={sweep}#p1", f"vg={sweep}#p2")
+    args = example.Args((agreement,), pairs, column="3d", out=out)
     found = example.points(args)
     assert {(p.direction, p.task, p.rescued - p.lost) for p in found} == {
         ("prior", "peg_insert", -7),
@@ -50,3 +54,5 @@ def test_a_missing_point_is_named_with_what_the_sweep_has(load_example, tmp_path
         example.points(example.Args((agreement,), (f"vg={sweep}#p3",)))
     with pytest.raises(ConfigError, match=r"label=sweep\.json#point"):
         example.points(example.Args((agreement,), ("vg",)))
+    with pytest.raises(ConfigError, match="3d or across"):
+        example.points(example.Args((agreement,), (f"vg={sweep}#p2",), column="2d"))
