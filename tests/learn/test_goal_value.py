@@ -85,30 +85,3 @@ def test_training_saves_it_beside_the_checkpoint(tiny_model):
 def test_too_few_frames_near_the_goal_is_refused(tmp_path):
     with pytest.raises(DatasetError, match="within 1e-06 m"):
         train_goal_value(_episodes(), [1, 2, 3], tmp_path, 10, radius=1e-6)
-
-
-def _random_value(inputs: list[int], members: int = 3, hidden: int = 8) -> GoalValue:
-    """A goal value with random weights: its gradient is checked whatever they are."""
-    rng = np.random.default_rng(7)
-    w = {"mean": rng.normal(size=len(inputs)) * 0.01, "std": np.full(len(inputs), 0.03)}
-    shapes = ((len(inputs), hidden), (hidden, hidden), (hidden, 1))
-    for m in range(members):
-        for i, (n_in, n_out) in zip((0, 2, 4), shapes, strict=True):
-            w[f"net{m}.{i}.weight"] = rng.normal(size=(n_out, n_in)) / np.sqrt(n_in)
-            w[f"net{m}.{i}.bias"] = rng.normal(size=n_out) * 0.1
-    return GoalValue(w, inputs)
-
-
-@pytest.mark.parametrize("batch", [1, 4])
-def test_its_gradient_is_the_slope_of_its_success(batch):
-    value = _random_value([1, 2, 3, 6])
-    s = np.random.default_rng(batch).normal(size=(batch, 8)) * 0.03
-    p, gradient = value.success_gradient(s)
-    np.testing.assert_array_equal(p, value.success(s))
-    assert gradient.shape == s.shape and not gradient[:, [0, 4, 5, 7]].any()
-    eps, numeric = 1e-6, np.zeros_like(s)
-    for j in range(s.shape[1]):
-        d = np.zeros(s.shape[1])
-        d[j] = eps
-        numeric[:, j] = (value.success(s + d) - value.success(s - d)) / (2 * eps)
-    np.testing.assert_allclose(gradient, numeric, atol=1e-8)

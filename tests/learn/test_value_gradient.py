@@ -179,17 +179,17 @@ def _goal_direction(**changes) -> tuple[ValueGradient, GoalValue]:
 
 
 @pytest.mark.parametrize("offset", [(0.012, -0.008), (-0.02, 0.004)])
-def test_the_goal_values_slope_is_exact_and_closes_the_offset(offset):
+def test_the_goal_values_slope_closes_the_offset(offset):
     direction, goal = _goal_direction()
     s, a = _state(offset), np.zeros(16)
     _, _, gradients, correction = direction.step(s, a)
-    # The exact slope is the central difference over the same consistent displacements.
+    # The slope is the central difference over the consistent displacements (joints and
+    # all: the goal value reads none of them).
     jacobians = {side: direction._tool(s[direction._follower[side]], side) for side in SIDES}
     steps = direction._steps(s, jacobians, joints=True)
-    h = 1e-5
+    h = GuidanceConfig().gradient_step
     numeric = (goal.success(s + h * steps) - goal.success(s - h * steps)) / (2 * h)
-    exact = np.concatenate([gradients[side] for side in SIDES])
-    np.testing.assert_allclose(exact, numeric, rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(np.concatenate([gradients[side] for side in SIDES]), numeric)
     v = _peg_velocity(correction)
     socket_q = s[N_STATE + np.array([NAMES.index(f"socket.q{c}") for c in "wxyz"])]
     wanted = -(quat_matrix(socket_q) @ [*offset, 0.0])

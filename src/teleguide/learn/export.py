@@ -167,7 +167,6 @@ class GoalValue:
         self._first = np.concatenate([w[f"{m}.0.weight"].T for m in members], axis=1)
         self._first_b = np.concatenate([w[f"{m}.0.bias"] for m in members])
         self._second = np.stack([w[f"{m}.2.weight"].T for m in members])
-        self._second_t = np.ascontiguousarray(self._second.transpose(0, 2, 1))
         self._second_b = np.stack([w[f"{m}.2.bias"][None] for m in members])
         self._head = np.stack([w[f"{m}.4.weight"][0] for m in members])
         self._head_b = np.array([w[f"{m}.4.bias"][0] for m in members])[:, None]
@@ -192,33 +191,12 @@ class GoalValue:
 
     def success(self, s: np.ndarray) -> np.ndarray:
         """The success probability of each raw observation in ``s`` (B, obs_dim)."""
-        return self._forward(s)[0].mean(axis=0)
-
-    def success_gradient(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The success probability of each raw observation in ``s`` (B, obs_dim) and its
-        gradient with respect to the observation (B, obs_dim; zero off the inputs), by
-        hand: one forward and one backward pass through the members."""
-        p, (z1, s1, z2, s2) = self._forward(s)
-        # d sigmoid = p (1 - p); SiLU'(z) = sig(z) (1 + z (1 - sig(z))).
-        g = (p * (1.0 - p))[..., None] * self._head[:, None, :]  # (members, B, hidden)
-        g *= s2 * (1.0 + z2 * (1.0 - s2))
-        g = np.matmul(g, self._second_t).transpose(1, 0, 2).reshape(z1.shape)
-        g *= s1 * (1.0 + z1 * (1.0 - s1))
-        gradient = np.zeros(np.shape(s))
-        gradient[:, self.inputs] = (g @ self._first.T) / (self._members * self._std)
-        return p.mean(axis=0), gradient
-
-    def _forward(self, s: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-        """Each member's success probability (members, B), and the hidden layers'
-        pre-activations and sigmoids, for the backward pass."""
         x = (np.asarray(s, dtype=np.float64)[:, self.inputs] - self._mean) / self._std
         z1 = x @ self._first + self._first_b  # (B, members * hidden)
-        s1 = _sigmoid(z1)
-        h = (z1 * s1).reshape(len(x), self._members, -1).transpose(1, 0, 2)
+        h = (z1 * _sigmoid(z1)).reshape(len(x), self._members, -1).transpose(1, 0, 2)
         z2 = np.matmul(h, self._second) + self._second_b  # (members, B, hidden)
-        s2 = _sigmoid(z2)
-        logit = np.matmul(z2 * s2, self._head[:, :, None])[..., 0] + self._head_b
-        return _sigmoid(logit), (z1, s1, z2, s2)
+        logit = np.matmul(z2 * _sigmoid(z2), self._head[:, :, None])[..., 0] + self._head_b
+        return _sigmoid(logit).mean(axis=0)  # the members' mean
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:

@@ -10,11 +10,11 @@ part that hand holds by ``dx``, and the goal-frame features of those parts with 
 own command, the failure head's ``1 - p^(H)``, or the goal value
 (:mod:`teleguide.learn.goal_value`), a function of the goal-frame positions alone
 (``GuidanceConfig.gradient_value``), which asks for nothing where no part is within the
-radius it was fitted on. The critic's gradient is central differences over ``+-dx`` along
-x, y and z (one batched pass of twelve displaced states); the goal value's is exact, its
-backward pass through the same steps (which move no feature it reads but the parts'). The
-correction is ``a_assist = a_tele + J_p^+ v``, the least joint motion that moves the tool
-at ``v``, a capped step along the gradient.
+radius it was fitted on. The gradient is central differences over ``+-dx`` along x, y and
+z: one batched pass of twelve displaced states (the goal value reads only the parts'
+goal-frame positions, so its states move nothing else). The correction is ``a_assist =
+a_tele + J_p^+ v``, the least joint motion that moves the tool at ``v``, a capped step
+along the gradient.
 
 This is predict-then-assist in the manner of shared autonomy's hindsight optimisation
 (Javdani et al., 2015), with the learned value in place of a known set of goals. What a
@@ -190,19 +190,22 @@ class ValueGradient:
 
     def _gradients(self, s: np.ndarray, a: np.ndarray, jacobians: Mapping[str, Pose]) -> np.ndarray:
         """Each tool's value gradient (value per metre, world frame; ``3 * len(SIDES)``) at
-        one observation ``s``. The goal
-        value's is exact (its backward pass through the steps); the critic's and the
-        failure head's are central differences over ``+-gradient_step``, scored at the
-        operator's command ``a`` (one batched pass)."""
+        one observation ``s``: central differences over ``+-gradient_step`` along the
+        consistent steps of each tool, in one batched pass. The goal value reads the
+        displaced parts alone (its exact slope, tried at ``a1956aa``, agreed less with the
+        oracle and completed fewer validation trials than these 5 mm differences, which
+        smooth the fitted value's small wiggles); the critic and the failure head
+        score the displaced states, joints and all, at the operator's command ``a``."""
         goal = self.goal_value if self.config.gradient_value == "goal" else None
-        if goal is not None:
-            return self._steps(s, jacobians, joints=False) @ goal.success_gradient(s[None])[1][0]
-        steps = self._steps(s, jacobians, joints=True)
+        steps = self._steps(s, jacobians, joints=goal is None)
         h = self.config.gradient_step * steps
         displaced = np.concatenate([s + h, s - h])
-        commands = np.repeat(a[None], len(displaced), axis=0)
-        q_d, p_d, _ = self.model.evaluate(displaced, commands, True, self.model.directions[0])
-        values = self._values(q_d, p_d)
+        if goal is not None:
+            values = goal.success(displaced)
+        else:
+            commands = np.repeat(a[None], len(displaced), axis=0)
+            q_d, p_d, _ = self.model.evaluate(displaced, commands, True, self.model.directions[0])
+            values = self._values(q_d, p_d)
         n = len(steps)
         return (values[:n] - values[n:]) / (2 * self.config.gradient_step)
 
