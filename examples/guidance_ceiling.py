@@ -114,7 +114,7 @@ def main(args: Args) -> None:
     jobs = [(args, c, i) for c in configs for i in range(args.trials)]
     with Pool(args.workers) as pool:
         results = pool.map(trial, jobs, chunksize=1)
-    print(f"{args.task}, {args.trials} validation trials from seed {args.seed}, oracle direction")
+    print(f"{args.task}, {args.trials} trials from seed {args.seed}, oracle direction")
     print(
         "| configuration | success | rescued / lost (p) | paired time (s) | restricted mean (s) "
         "| g in the approach | torque there (Nm) | failures |"

@@ -104,20 +104,28 @@ def tiny_model(collected, tmp_path_factory):
 
 
 EXAMPLES = Path(__file__).parents[1] / "examples"
+BENCHMARKS = Path(__file__).parents[1] / "benchmarks"
+
+
+def _load_script(folder: Path, name: str):
+    """The script ``folder/name.py`` as a module."""
+    spec = importlib.util.spec_from_file_location(name, folder / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture
 def load_example():
     """A loader: ``load_example("actor_direction")`` is that script as a module."""
+    return lambda name: _load_script(EXAMPLES, name)
 
-    def load(name: str):
-        spec = importlib.util.spec_from_file_location(name, EXAMPLES / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[spec.name] = module  # dataclasses look their module up there
-        spec.loader.exec_module(module)
-        return module
 
-    return load
+@pytest.fixture
+def load_benchmark():
+    """A loader: ``load_benchmark("step_cost")`` is ``benchmarks/step_cost.py`` as a module."""
+    return lambda name: _load_script(BENCHMARKS, name)
 
 
 @pytest.fixture(scope="session")

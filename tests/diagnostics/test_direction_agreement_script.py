@@ -3,10 +3,7 @@ row per direction and split; a shifted-goal episode really has its goal moved.""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -14,17 +11,8 @@ from teleguide.sim.rollout import run_episode
 from teleguide.sim.tasks import get_task
 
 
-def _script():
-    path = Path(__file__).parents[2] / "benchmarks" / "direction_agreement.py"
-    spec = importlib.util.spec_from_file_location("direction_agreement", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_it_prints_every_direction_on_every_split(tiny_model, capsys, tmp_path):
-    script = _script()
+def test_it_prints_every_direction_on_every_split(load_benchmark, tiny_model, capsys, tmp_path):
+    script = load_benchmark("direction_agreement")
     rows = tmp_path / "rows.json"
     args = script.Args("peg_insert", tiny_model, shifted=1, fresh=1, draws=50, workers=1, json=rows)
     script.main(args)

@@ -201,3 +201,20 @@ def test_the_goal_value_asks_nothing_outside_where_it_was_fitted():
     far = _state((0.4, 0.4))
     _, _, gradients, correction = direction.step(far, np.zeros(16))
     assert gradients == {} and not correction.any()
+
+
+def test_a_carried_cup_counts_as_held_though_its_hand_is_half_open():
+    """The cup held across its width leaves the gripper about 0.4 closed: below the 0.5
+    once used, above GRIPPER_CLOSED (with 0.5 no goal-value correction on cup moved)."""
+    from teleguide.learn.value_gradient import GRIPPER_CLOSED
+    from teleguide.sim.episode import episode_frames
+    from teleguide.sim.rollout import run_episode
+
+    frames = episode_frames(run_episode("cup_handover", "factr", "expert", 5))
+    names = get_task("cup_handover").feature_names()
+    z = frames[ENVIRONMENT][:, names.index("cup.z")]
+    lifted = z > z[0] + 0.03  # carried, not resting on the table
+    grips = [frames[STATE][:, state_names().index(f"{s}_gripper.pos")] for s in SIDES]
+    holding = np.max(grips, axis=0)[lifted]  # the closure of the hand that carries it
+    assert lifted.sum() > 50
+    assert GRIPPER_CLOSED < np.median(holding) < 0.5

@@ -4,14 +4,12 @@ re-score a model's held-out episodes with its own risk file and agree with its m
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import sys
-from pathlib import Path
 
 
-def test_the_split_false_alarms_add_up_to_the_models_own(tiny_model):
-    parts = _script("warning_retries").breakdown(tiny_model)
+def test_the_split_false_alarms_add_up_to_the_models_own(load_benchmark, tiny_model):
+    parts = load_benchmark("warning_retries").breakdown(tiny_model)
     warned = sum(w for w, _ in parts.values())
     successes = sum(n for _, n in parts.values())
     metrics = json.loads((tiny_model / "metrics.json").read_text())
@@ -19,17 +17,8 @@ def test_the_split_false_alarms_add_up_to_the_models_own(tiny_model):
     assert warned / successes == metrics["false_alarm_rate"]
 
 
-def _script(name: str):
-    path = Path(__file__).parents[2] / "benchmarks" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_the_leads_by_cause_count_every_held_out_episode(tiny_model):
-    leads, alarms = _script("warning_causes").by_cause(tiny_model)
+def test_the_leads_by_cause_count_every_held_out_episode(load_benchmark, tiny_model):
+    leads, alarms = load_benchmark("warning_causes").by_cause(tiny_model)
     metrics = json.loads((tiny_model / "metrics.json").read_text())
     assert sum(len(v) for v in leads.values()) == metrics["heldout_failures"]
     assert len(alarms) == metrics["heldout_episodes"] - metrics["heldout_failures"]
@@ -37,7 +26,7 @@ def test_the_leads_by_cause_count_every_held_out_episode(tiny_model):
         assert sum(alarms) / len(alarms) == metrics["false_alarm_rate"]
 
 
-def test_the_bootstrap_of_a_perfect_warning_meets_every_target_in_every_draw():
+def test_the_bootstrap_of_a_perfect_warning_meets_every_target_in_every_draw(load_benchmark):
     """Failures whose risk rises 2 s before their failure frame, successes that stay low,
     a reference that is time alone: AUROC 1 against 0.5, a 2 s lead and no false alarm,
     in every draw."""
@@ -49,7 +38,7 @@ def test_the_bootstrap_of_a_perfect_warning_meets_every_target_in_every_draw():
     successes = [np.zeros(n) for _ in range(5)]
     frames = [150, 170, 190] + [None] * 5
     reference = [ramp.copy() for _ in frames]
-    out = _script("warning_intervals").bootstrap(
+    out = load_benchmark("warning_intervals").bootstrap(
         failed + successes, 0.5, reference, frames, fps, horizon=25
     )
     assert out["time_matched_auroc"] == (1.0, 1.0, 1.0)
@@ -59,7 +48,7 @@ def test_the_bootstrap_of_a_perfect_warning_meets_every_target_in_every_draw():
 
 
 def test_the_failure_geometry_reads_the_object_features_before_the_failure(
-    collected, capsys, monkeypatch
+    load_benchmark, collected, capsys, monkeypatch
 ):
     """The collected peg episodes (seed 1 knocks the peg over): the knocked peg has moved
     from its start at its failure frame; the table has a row per group."""
@@ -70,17 +59,17 @@ def test_the_failure_geometry_reads_the_object_features_before_the_failure(
     assert "peg_knocked_over" in causes
     args = ["x", str(collected), "--cause", "peg_knocked_over", "--drift", "peg"]
     monkeypatch.setattr(sys, "argv", [*args, "--tolerance", "0.001"])
-    _script("failure_geometry").main()
+    load_benchmark("failure_geometry").main()
     rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ")]
     knocked = next(r for r in rows if r.startswith("| peg_knocked_over |"))
     at_failure = knocked.split("|")[3]  # "median cm, beyond" at the failure frame
     assert float(at_failure.split(",")[1]) == 1.0  # the knocked peg is off its start
 
 
-def test_the_bootstrap_refuses_a_split_without_both_outcomes():
+def test_the_bootstrap_refuses_a_split_without_both_outcomes(load_benchmark):
     import numpy as np
     import pytest
 
     risks = [np.zeros(50) for _ in range(3)]
     with pytest.raises(ValueError, match="needs failed and successful episodes"):
-        _script("warning_intervals").bootstrap(risks, 0.5, risks, [None] * 3, 25.0, 25)
+        load_benchmark("warning_intervals").bootstrap(risks, 0.5, risks, [None] * 3, 25.0, 25)

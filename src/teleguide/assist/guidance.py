@@ -102,7 +102,8 @@ class GuidanceConfig:
     # docs/results/directions.md): the anisotropic law at K_max 15 toward the goal value's
     # slope, across only, at g = 1 wherever the goal value covers the state (risk "none").
     # Against factr it rescued 30 trials and lost 19 over the four tasks (peg 7 / 6, cup
-    # 14 / 4, pen 6 / 5, box 3 / 4), chosen among five settings on peg and cup. Intensity
+    # 14 / 4, pen 6 / 5, box 3 / 4), chosen among five settings on peg and cup; held out
+    # (seeds 1000000-1000079) 30 rescued and 22 lost, p 0.17, not the bar. Intensity
     # from Q~ or the warning was level with factr (15 / 17, 11 / 9); the attractor toward
     # the prior's mean at K_max 0.5, the choice before, needs no object poses and stays the
     # station's (teleguide.hw.assist.STATION_GUIDANCE). ours_paper keeps the attractor, the
@@ -114,12 +115,11 @@ class GuidanceConfig:
     # e times the alarm's, 0.76 at e^2 (with "warning" or "max").
     kappa_warning: float = 1.0
     # The "value_gradient" direction (teleguide.learn.value_gradient): the learned value's
-    # gradient along a consistent displacement of each tool (the critic's by central
-    # differences of gradient_step, m; the goal value's exact); the correction moves the
-    # tool at up to gradient_cap (m/s), reached where the value changes by
-    # gradient_saturation per metre; the value is the critic's
-    # Q~ at the operator's command ("q"), the failure head's 1 - p^(H) ("aux"), or the goal
-    # value, the success probability of the goal-frame positions alone ("goal";
+    # gradient along a consistent displacement of each tool, by central differences of
+    # gradient_step (m); the correction moves the tool at up to gradient_cap (m/s),
+    # reached where the value changes by gradient_saturation per metre; the value is the
+    # critic's Q~ at the operator's command ("q"), the failure head's 1 - p^(H) ("aux"), or
+    # the goal value, the success probability of the goal-frame positions alone ("goal";
     # teleguide.learn.goal_value, trained with LearnConfig.goal_value_steps > 0).
     gradient_step: float = 0.005
     gradient_cap: float = 0.03

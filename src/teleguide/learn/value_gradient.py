@@ -52,7 +52,8 @@ Pose = tuple[np.ndarray, np.ndarray]  # a tool's world position (3,) and its Jac
 
 GRASP_RADIUS = 0.15  # m from a tool within which a part counts as held by it
 # Gripper closure (0 open, 1 shut) above which a hand holds what is near it: the cup held
-# across its 6.4 cm reads 0.38, a peg or a handle more; an open hand reads 0.
+# across its 6.4 cm leaves its hand about 0.4 closed (a test measures it); an open hand
+# reads 0.
 GRIPPER_CLOSED = 0.2
 
 
