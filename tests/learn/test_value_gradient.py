@@ -178,9 +178,10 @@ def _goal_direction(**changes) -> tuple[ValueGradient, GoalValue]:
     return ValueGradient(OffsetValue(), NAMES, BASES, GAINS, config, KIN, goal), goal
 
 
+@pytest.mark.parametrize("vertical", [False, True])
 @pytest.mark.parametrize("offset", [(0.012, -0.008), (-0.02, 0.004)])
-def test_the_goal_values_slope_closes_the_offset(offset):
-    direction, goal = _goal_direction()
+def test_the_goal_values_slope_closes_the_offset(offset, vertical):
+    direction, goal = _goal_direction(gradient_vertical=vertical)
     s, a = _state(offset), np.zeros(16)
     _, _, gradients, correction = direction.step(s, a)
     # The slope is the central difference over the consistent displacements (joints and
@@ -189,7 +190,10 @@ def test_the_goal_values_slope_closes_the_offset(offset):
     steps = direction._steps(s, jacobians, joints=True)
     h = GuidanceConfig().gradient_step
     numeric = (goal.success(s + h * steps) - goal.success(s - h * steps)) / (2 * h)
-    np.testing.assert_allclose(np.concatenate([gradients[side] for side in SIDES]), numeric)
+    if not vertical:  # across only: the vertical slope is not measured, and reads 0
+        numeric = numeric * np.tile([1.0, 1.0, 0.0], len(SIDES))
+    # The goal value's own path builds its displaced inputs alone: the same numbers.
+    assert np.array_equal(np.concatenate([gradients[side] for side in SIDES]), numeric)
     v = _peg_velocity(correction)
     socket_q = s[N_STATE + np.array([NAMES.index(f"socket.q{c}") for c in "wxyz"])]
     wanted = -(quat_matrix(socket_q) @ [*offset, 0.0])

@@ -55,6 +55,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from teleguide import _fast
 from teleguide.arms import N_JOINTS, SIDES
 from teleguide.assist.model import AssistModel
 from teleguide.errors import ConfigError, check_name
@@ -251,6 +252,8 @@ class Guidance:
         self._unit = np.zeros_like(self._torque)  # the correction's direction, unit rows
         self._scratch = np.zeros_like(self._torque)
         self._along = np.zeros((len(SIDES), 1))  # the leader's speed along the correction
+        self._along_flat = self._along[:, 0]  # the same, as a vector (einsum writes it)
+        self._sides = SIDES  # (a local lookup is cheaper than a global one, at 500 Hz)
         self._law = {
             "attractor": self._attractor,
             "correction": self._correction_law,
@@ -339,9 +342,9 @@ class Guidance:
     def _anisotropic(self, k_v: float, dq: np.ndarray, want: np.ndarray) -> None:
         np.multiply(dq, -self.config.D_0, out=want)
         # u . dq_l per arm (einsum, not vecdot: its sums are the ones the law was chosen with)
-        along = np.einsum("ij,ij->i", dq, self._unit, out=self._along[:, 0])
-        if min(along.tolist()) < 0.0:  # an arm moves against its correction: resist that part
-            np.minimum(self._along, 0.0, out=self._along)
+        along = _fast.einsum("ij,ij->i", dq, self._unit, out=self._along_flat)
+        if along[0] < 0.0 or along[1] < 0.0:  # an arm moves against its correction
+            np.minimum(self._along, 0.0, out=self._along)  # resist that part
             self._along *= k_v
             np.multiply(self._along, self._unit, out=self._scratch)
             want -= self._scratch
@@ -352,16 +355,14 @@ class Guidance:
         active = out.valid and t - out.t <= c.watchdog_periods * c.dt_pi
         self.g_filtered += self._alpha * ((out.g if active else 0.0) - self.g_filtered)
         k_v = c.K_min + self.g_filtered * (c.K_max - c.K_min)
-        dq, want = self._dq, self._want
-        dq[0], dq[1] = dq_leader[SIDES[0]], dq_leader[SIDES[1]]
+        dq, want, sides = self._dq, self._want, self._sides
+        dq[0], dq[1] = dq_leader[sides[0]], dq_leader[sides[1]]
         if active and math.isfinite(float(np.vdot(dq, dq))):
             self._law(k_v, dq, want)
-            np.minimum(want, c.tau_max, out=want)
-            np.maximum(want, -c.tau_max, out=want)
+            _fast.clip(want, -c.tau_max, c.tau_max, out=want)
         else:
-            want[:] = 0.0  # stale, faulty or no reading: the guidance decays to nothing
+            want.fill(0.0)  # stale, faulty or no reading: the guidance decays to nothing
         want -= self._torque  # the change asked for, rate-limited
-        np.minimum(want, self._step, out=want)
-        np.maximum(want, -self._step, out=want)
+        _fast.clip(want, -self._step, self._step, out=want)
         self._torque += want
         return self.tau

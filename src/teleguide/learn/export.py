@@ -191,17 +191,29 @@ class GoalValue:
 
     def success(self, s: np.ndarray) -> np.ndarray:
         """The success probability of each raw observation in ``s`` (B, obs_dim)."""
-        x = (np.asarray(s, dtype=np.float64)[:, self.inputs] - self._mean) / self._std
+        return self.success_of_inputs(np.asarray(s, dtype=np.float64)[:, self.inputs])
+
+    def success_of_inputs(self, inputs: np.ndarray) -> np.ndarray:
+        """The success probability of each row of raw goal-frame positions (B, inputs):
+        the observations' entries at :attr:`inputs`."""
+        x = (np.asarray(inputs, dtype=np.float64) - self._mean) / self._std
         z1 = x @ self._first + self._first_b  # (B, members * hidden)
         h = (z1 * _sigmoid(z1)).reshape(len(x), self._members, -1).transpose(1, 0, 2)
         z2 = np.matmul(h, self._second) + self._second_b  # (members, B, hidden)
         logit = np.matmul(z2 * _sigmoid(z2), self._head[:, :, None])[..., 0] + self._head_b
-        return _sigmoid(logit).mean(axis=0)  # the members' mean
+        # The members' mean, as np.mean computes it (a sum, then a division by the count)
+        # without its Python wrapper.
+        return np.add.reduce(_sigmoid(logit), axis=0) / self._members
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:
-    """The logistic function by tanh, which cannot overflow."""
-    return 0.5 + 0.5 * np.tanh(0.5 * z)
+    """The logistic function by tanh, which cannot overflow: ``0.5 + 0.5 tanh(z / 2)``,
+    in one new array."""
+    out = np.multiply(z, 0.5)
+    np.tanh(out, out=out)
+    out *= 0.5
+    out += 0.5
+    return out
 
 
 class NumpyModel:

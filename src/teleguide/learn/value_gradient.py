@@ -31,6 +31,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from teleguide import _fast
 from teleguide.arms import N_JOINTS, SIDES
 from teleguide.assist.guidance import GuidanceConfig
 from teleguide.assist.model import AssistModel
@@ -116,6 +117,18 @@ class ValueGradient:
                 )
                 positions = _ids(index[f"{n[:-2]}.{a}"] for a in "xyz")
                 self._relations.append((positions, part, goal, quat))
+        # The goal value reads the relations' positions alone: each relation's columns among
+        # its inputs, so that its displaced inputs are built without whole observations.
+        self._goal_relations = []
+        if goal_value is not None:
+            column = {int(i): k for k, i in enumerate(goal_value.inputs)}
+            for positions, part, goal, quat in self._relations:
+                if all(int(i) in column for i in positions):
+                    columns = _ids(column[int(i)] for i in positions)
+                    self._goal_relations.append((columns, part, goal, quat))
+        # The axes along which each tool is displaced: across only (x, y) unless the
+        # correction keeps the gradient's vertical part.
+        self._axes = 3 if config.gradient_vertical else 2
         self._bases = {s: np.asarray(bases[s], dtype=float) for s in SIDES}
         self._leader_gain = {s: np.asarray(leader_gains[s], dtype=float) for s in SIDES}
         self._slices = action_slices()
@@ -131,7 +144,7 @@ class ValueGradient:
         if not closed:
             return {}
         offsets = s[self._body_positions][:, None, :] - np.stack([tools[c] for c in closed])
-        distances = np.sqrt(np.einsum("bsk,bsk->bs", offsets, offsets))  # (bodies, closed)
+        distances = np.sqrt(_fast.einsum("bsk,bsk->bs", offsets, offsets))  # (bodies, closed)
         nearest = distances.argmin(axis=1)
         return {
             body: closed[k]
@@ -161,7 +174,7 @@ class ValueGradient:
         rows = jacobian[:3]
         gram = rows @ rows.T
         gram[np.diag_indices(3)] += PSEUDOINVERSE_DAMPING
-        return rows.T @ np.linalg.solve(gram, velocity)
+        return rows.T @ _fast.solve_vector(gram, velocity)
 
     def _steps(self, s: np.ndarray, jacobians: Mapping[str, Pose], joints: bool) -> np.ndarray:
         """What a unit step of each tool changes in ``s``: ``(3 * len(SIDES), obs_dim)``,
@@ -189,26 +202,59 @@ class ValueGradient:
             blocks.append(block)
         return np.concatenate(blocks)
 
+    def _goal_steps(self, s: np.ndarray, tools: Mapping[str, np.ndarray]) -> np.ndarray:
+        """What a unit step of each tool changes in the goal value's inputs: ``(axes *
+        len(SIDES), inputs)``, row ``axes * i + k`` for side ``i``'s tool along world axis
+        ``k`` (the rows of :meth:`_steps` on the goal value's inputs alone, for the
+        ``self._axes`` axes it is displaced along). ``tools`` are each side's position."""
+        held = self._held(s, tools)
+        axes = self._axes
+        steps = np.zeros((axes * len(SIDES), len(self.goal_value.inputs)))  # type: ignore[union-attr]
+        for i, side in enumerate(SIDES):
+            moved = {b for b, h in held.items() if h == side}
+            if not moved:
+                continue
+            block = steps[axes * i : axes * i + axes]
+            for columns, part, goal, quat in self._goal_relations:
+                sign = (part in moved) - (goal in moved)
+                if sign:  # (R^T e_k) is row k of R
+                    rows = IDENTITY3 if quat is None else quat_matrix(s[quat])
+                    block[:, columns] += sign * rows[:axes]
+        return steps
+
     def _gradients(self, s: np.ndarray, a: np.ndarray, jacobians: Mapping[str, Pose]) -> np.ndarray:
         """Each tool's value gradient (value per metre, world frame; ``3 * len(SIDES)``) at
         one observation ``s``: central differences over ``+-gradient_step`` along the
         consistent steps of each tool, in one batched pass. The goal value reads the
         displaced parts alone (its exact slope, tried at ``a1956aa``, agreed less with the
         oracle and completed fewer validation trials than these 5 mm differences, which
-        smooth the fitted value's small wiggles); the critic and the failure head
-        score the displaced states, joints and all, at the operator's command ``a``."""
+        smooth the fitted value's small wiggles), along x and y only where the correction
+        goes across (its vertical entries are then 0, not measured); the critic and the
+        failure head score the displaced states, joints and all, at the operator's
+        command ``a``, along all three axes."""
+        step = self.config.gradient_step
         goal = self.goal_value if self.config.gradient_value == "goal" else None
-        steps = self._steps(s, jacobians, joints=goal is None)
-        h = self.config.gradient_step * steps
-        displaced = np.concatenate([s + h, s - h])
         if goal is not None:
-            values = goal.success(displaced)
-        else:
-            commands = np.repeat(a[None], len(displaced), axis=0)
-            q_d, p_d, _ = self.model.evaluate(displaced, commands, True, self.model.directions[0])
-            values = self._values(q_d, p_d)
+            tools = {side: position for side, (position, _) in jacobians.items()}
+            h = step * self._goal_steps(s, tools)
+            x = s[goal.inputs]
+            values = goal.success_of_inputs(np.concatenate([x + h, x - h]))
+            n, axes = len(h), self._axes
+            diff = (values[:n] - values[n:]) / (2 * step)
+            if axes == 3:
+                return diff
+            out = np.zeros(3 * len(SIDES))
+            for i in range(len(SIDES)):
+                out[3 * i : 3 * i + axes] = diff[axes * i : axes * i + axes]
+            return out
+        steps = self._steps(s, jacobians, joints=True)
+        h = step * steps
+        displaced = np.concatenate([s + h, s - h])
+        commands = np.repeat(a[None], len(displaced), axis=0)
+        q_d, p_d, _ = self.model.evaluate(displaced, commands, True, self.model.directions[0])
+        values = self._values(q_d, p_d)
         n = len(steps)
-        return (values[:n] - values[n:]) / (2 * self.config.gradient_step)
+        return (values[:n] - values[n:]) / (2 * step)
 
     def _values(self, q: np.ndarray, p: np.ndarray | None) -> np.ndarray:
         """The configured critic value (``q`` or ``aux``) from the critic's raw scores

@@ -16,6 +16,13 @@ from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.follower import FollowerConfig, add_follower
 
 
+def _as_slice(indices: np.ndarray) -> slice | np.ndarray:
+    """``indices`` as the slice they are when they run consecutively, else themselves."""
+    if len(indices) and np.array_equal(indices, np.arange(indices[0], indices[0] + len(indices))):
+        return slice(int(indices[0]), int(indices[0]) + len(indices))
+    return indices
+
+
 @dataclass(frozen=True)
 class IKConfig:
     """Damped-least-squares settings."""
@@ -70,12 +77,15 @@ class ArmKinematics:
         self.q_nominal = XARM7_HOME.copy()
         self._jacp = np.zeros((3, self.model.nv))
         self._jacr = np.zeros((3, self.model.nv))
+        # The arm's qpos entries as the slice they are where they run consecutively: a
+        # slice assigns in a fraction of a fancy index's time.
+        self._qpos = _as_slice(self.qadr)
 
     def _checked(self, q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.n,):
             raise ValueError(f"expected {self.n} joint angles, got shape {q.shape}")
-        if not np.all(np.isfinite(q)):
+        if not np.isfinite(q).all():
             raise ValueError("joint angles must be finite")
         return q
 
@@ -84,7 +94,7 @@ class ArmKinematics:
 
     def _pose(self, q: np.ndarray) -> None:
         """Kinematics at angles already known to be valid."""
-        self.data.qpos[self.qadr] = q
+        self.data.qpos[self._qpos] = q
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
 
