@@ -1,6 +1,7 @@
 """Does a direction point where the goal-knowing oracle does? (the agreement table)
 
-For a trained model on ``peg_insert`` or ``cup_handover``: every direction the model has
+For a trained model on ``peg_insert``, ``cup_handover`` or ``pen_uncap`` (its placement):
+every direction the model has
 (``actor``, and ``chunk`` and ``prior`` where trained with ``--chunk-frames``) and
 ``value_gradient`` (with the critic's ``Q~``, the failure head's ``1 - p^(H)`` and, where
 trained, the goal value of the goal-frame positions alone),
@@ -58,7 +59,7 @@ from teleguide.strict_json import finite_or_none
 class Args:
     """Which model, which splits."""
 
-    task: str  # peg_insert or cup_handover
+    task: str  # peg_insert, cup_handover or pen_uncap
     model: Path  # checkpoint directory (its config.json names its dataset and held-out split)
     shifted: int = 40  # shifted-goal episodes (0: none)
     seed: int = 60_000  # their seeds: validation operators, never the held-out ones
@@ -96,6 +97,8 @@ def _directions(model: NumpyModel) -> list[tuple[str, str, GuidanceConfig]]:
         out.append(("value_gradient (goal value)", "value_gradient", goal))
         default = GuidanceConfig()
         out.append(("default (goal value, across only)", default.direction, default))
+        held_back = replace(default, gradient_hold_back=True)
+        out.append(("goal value, across and holding back", default.direction, held_back))
     return out
 
 

@@ -33,7 +33,7 @@ from teleguide.sim.tasks import get_task
 class Args:
     """Which critic, which laws, gains and intensities, and the oracle's correction."""
 
-    task: str  # peg_insert or cup_handover
+    task: str  # peg_insert, cup_handover or pen_uncap (its placement)
     model: Path  # checkpoint directory: its critic and warning set the intensity
     trials: int = 40
     seed: int = 70_000  # validation operators, never the held-out ones

@@ -44,6 +44,25 @@ def test_outside_the_final_approach_there_is_no_offset(offset):
     assert goal_error("peg_insert", *_peg_features(offset)) is None
 
 
+def _pen_features(pen_offset) -> tuple[np.ndarray, list[str]]:
+    names = get_task("pen_uncap").feature_names()
+    values = dict.fromkeys(names, 0.0)
+    target = np.array([0.56, -0.06, TABLE + 0.0005])
+    for axis, v, u in zip("xyz", target, target + np.asarray(pen_offset), strict=True):
+        values[f"pen_target.{axis}"], values[f"pen.{axis}"] = v, u
+    values["pen.qw"] = 1.0
+    return np.array([values[n] for n in names]), names
+
+
+def test_the_pen_is_approaching_its_mark_within_a_wider_reach():
+    """The mark takes a pen within 6 cm of its centre: one lowered 6.5 cm off is still
+    approaching it (the peg's 4 cm reach would miss the pens set down just beside it)."""
+    err = goal_error("pen_uncap", *_pen_features([0.065, 0.0, 0.03]))
+    np.testing.assert_allclose(err, [-0.065, 0.0, -0.03], atol=1e-9)
+    assert goal_error("pen_uncap", *_pen_features([0.0, 0.0, 0.12])) is None  # still high
+    assert goal_error("pen_uncap", *_pen_features([0.25, 0.2, 0.03])) is None  # at the holder
+
+
 def test_only_tasks_with_a_goal_geometry():
     with pytest.raises(KeyError, match="unknown task with goal geometry 'box_open'"):
         goal_error("box_open", np.zeros(14), [])
@@ -57,7 +76,7 @@ def test_the_socket_hand_moves_the_goal_the_other_way():
     assert all(jacobian.shape == (2, 7) for _, jacobian, _ in moving)
 
 
-@pytest.mark.parametrize("task", ["peg_insert", "cup_handover"])
+@pytest.mark.parametrize("task", ["peg_insert", "cup_handover", "pen_uncap"])
 def test_joint_velocities_for_a_lateral_motion_give_that_motion_back(task):
     kin = ArmKinematics(SceneConfig().follower)
     q = np.asarray(XARM7_HOME, dtype=float)
@@ -67,7 +86,8 @@ def test_joint_velocities_for_a_lateral_motion_give_that_motion_back(task):
     assert set(joints) == {side for _, _, side in moving}
     np.testing.assert_allclose(lateral_velocity(moving, joints), wanted, atol=1e-9)
     # Only one arm's share: half the motion when two arms carry it.
-    one = {side: (v if side == "right" else np.zeros(7)) for side, v in joints.items()}
+    first = moving[0][2]
+    one = {side: (v if side == first else np.zeros(7)) for side, v in joints.items()}
     np.testing.assert_allclose(lateral_velocity(moving, one), wanted / len(moving), atol=1e-9)
 
 

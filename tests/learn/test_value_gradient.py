@@ -222,3 +222,46 @@ def test_a_carried_cup_counts_as_held_though_its_hand_is_half_open():
     holding = np.max(grips, axis=0)[lifted]  # the closure of the hand that carries it
     assert lifted.sum() > 50
     assert GRIPPER_CLOSED < np.median(holding) < 0.5
+
+
+def _height_goal_value(inputs: list[int], slope: float) -> GoalValue:
+    """A one-member goal value that rises (``slope`` > 0) or falls with the peg's height
+    over the hole, and reads nothing across."""
+    n = len(inputs)
+    first = np.zeros((1, n))
+    first[0, 2] = slope
+    w = {
+        "mean": np.array([0.0, 0.0, 0.02]),  # the state's height: the slope is SiLU'(0)'s
+        "std": np.full(n, 0.01),
+        "net0.0.weight": first,
+        "net0.0.bias": np.zeros(1),
+        "net0.2.weight": np.eye(1),
+        "net0.2.bias": np.zeros(1),
+        "net0.4.weight": np.ones((1, 1)),
+        "net0.4.bias": np.array([0.0]),
+    }
+    return GoalValue(w, inputs, radius=0.5)
+
+
+@pytest.mark.parametrize("slope", [1.0, -1.0])
+@pytest.mark.parametrize("hold_back", [False, True])
+def test_hold_back_keeps_the_vertical_part_only_where_it_points_up(slope, hold_back):
+    """Across only, the correction has no vertical part; holding back, it has one where
+    the value rises as the peg goes up (going down would lose), and none where it rises
+    as the peg goes down: going in stays the operator's."""
+    inputs = [N_STATE + NAMES.index(f"peg@socket.{a}") for a in "xyz"]
+    config = replace(
+        GuidanceConfig(direction=DIRECTION), gradient_value="goal", gradient_hold_back=hold_back
+    )
+    goal = _height_goal_value(inputs, slope)
+    direction = ValueGradient(OffsetValue(), NAMES, BASES, GAINS, config, KIN, goal)
+    _, _, gradients, correction = direction.step(_state((0.0, 0.0)), np.zeros(16))
+    if hold_back:  # the vertical slope is measured (across only, it is not, and reads 0)
+        assert gradients["right"][2] * slope > 0
+    else:
+        assert gradients["right"][2] == 0.0
+    v = _peg_velocity(correction)
+    if hold_back and slope > 0:
+        assert v[2] > 1e-3 and abs(v[2]) > 10 * np.linalg.norm(v[:2])
+    else:
+        assert np.linalg.norm(v) < 1e-9

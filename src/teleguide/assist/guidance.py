@@ -129,6 +129,10 @@ class GuidanceConfig:
     # False: the correction moves the tools across only (the gradient's vertical part
     # dropped), as the lateral oracle of the ceiling does.
     gradient_vertical: bool = False
+    # With gradient_vertical False: keep the vertical part where it points up, where the
+    # value falls as the held part goes down (a misaligned peg over the rim), as the
+    # oracle holds a misaligned part back; going down stays the operator's.
+    gradient_hold_back: bool = False
 
     def __post_init__(self) -> None:
         check_name("guidance law", self.law, LAWS)

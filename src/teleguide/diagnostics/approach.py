@@ -2,8 +2,10 @@
 features: where the part is off its goal, and which arms move it there.
 
 Only the tasks whose failure hangs on a lateral placement have one: the peg over its hole
-(the left hand presents the socket, the right carries the peg) and the cup over its target
-mark. Diagnostics use it to ask whether a suggested motion points toward the goal.
+(the left hand presents the socket, the right carries the peg), the cup over its target
+mark, and the uncapped pen over its target mark (the left hand carries it; a pen set down
+beside the mark is `pen_uncap`'s most common failure). Diagnostics use it to ask whether a
+suggested motion points toward the goal.
 """
 
 from __future__ import annotations
@@ -25,12 +27,15 @@ from teleguide.sim.tasks.peg_insert import SOCKET_H
 CARRIERS: dict[str, tuple[tuple[str, int], ...]] = {
     "peg_insert": (("right", 1), ("left", -1)),
     "cup_handover": (("right", 1),),
+    "pen_uncap": (("left", 1),),
 }
 WINDOW = 0.07  # m above the goal where the approach counts as final
 # m above the goal where it ends: 2 mm, so that a part resting on or in its goal is not
 # approaching it; a negative value follows the part into the hole.
 FLOOR = 0.002
-REACH = 0.04  # m, largest lateral offset that still counts as approaching this goal
+# m, largest lateral offset that still counts as approaching this goal: the pen's mark
+# takes a pen within 6 cm of its centre, so one set down 6-7 cm off was approaching it.
+REACH = {"peg_insert": 0.04, "cup_handover": 0.04, "pen_uncap": 0.10}
 # m: below this lateral offset the direction toward the goal is mostly sensing noise.
 MIN_OFFSET = 0.0015
 
@@ -62,9 +67,11 @@ def goal_error(
         hole = vec("socket") + _rotate(vec("socket", "q"), np.array([0, 0, SOCKET_H]))
         # Heights are in the world frame: the table top is at SceneConfig.table_height.
         err, lifted = hole - vec("peg"), vec("peg")[2] > SceneConfig().table_height + 0.1
-    else:
+    elif task == "cup_handover":
         err, lifted = vec("target") - vec("cup"), vec("cup")[1] < -0.1  # across the midline
-    near = floor < -err[2] < window and np.linalg.norm(err[:2]) < REACH
+    else:  # the pen's origin is its bottom; its holder is 25 cm from the mark, beyond reach
+        err, lifted = vec("pen_target") - vec("pen"), True
+    near = floor < -err[2] < window and np.linalg.norm(err[:2]) < REACH[task]
     return err if lifted and near else None
 
 

@@ -14,8 +14,10 @@ relative to its goal (m/s, world frame), or None outside the final approach:
   is the operator's.
 
 Tasks covered: ``peg_insert`` (the peg's bottom against the hole's top, the right hand
-carrying the peg and the left the socket) and ``cup_handover`` (the cup's bottom against
-its target mark, the right hand carrying). ``pen_uncap`` and ``box_open`` have none yet.
+carrying the peg and the left the socket), ``cup_handover`` (the cup's bottom against its
+target mark, the right hand carrying) and ``pen_uncap``'s placement (the pen's bottom
+against its target mark, the left hand carrying; its cap pull and its lift out of the
+holder have no oracle). ``box_open`` has none yet.
 """
 
 from __future__ import annotations
@@ -39,15 +41,21 @@ from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.tasks import get_task
 from teleguide.sim.tasks.cup_handover import PLACE_TOL
 from teleguide.sim.tasks.peg_insert import HOLE_HALF, PEG_HALF
+from teleguide.sim.tasks.pen_uncap import TARGET_TOL
 
 GAIN = 6.0  # 1/s, lateral correction per metre of offset (the ceiling example's)
 CAP = 0.03  # m/s, its largest speed
 # m of lateral offset a part may have and still go in: the peg's clearance per side, the
 # placement's tolerance as the operator's retry reads it.
-TOLERANCE = {"peg_insert": HOLE_HALF - PEG_HALF, "cup_handover": 0.8 * PLACE_TOL}
+TOLERANCE = {
+    "peg_insert": HOLE_HALF - PEG_HALF,
+    "cup_handover": 0.8 * PLACE_TOL,
+    "pen_uncap": 0.8 * TARGET_TOL,
+}
 CONTACT_BAND = 0.015  # m above the goal where a misaligned part is about to touch it
 TASKS = tuple(sorted(CARRIERS))
-PARTS = {"peg_insert": "peg", "cup_handover": "cup"}  # the body each task's oracle moves
+# The body each task's oracle moves.
+PARTS = {"peg_insert": "peg", "cup_handover": "cup", "pen_uncap": "pen"}
 
 
 def oracle_velocity(

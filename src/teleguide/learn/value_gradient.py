@@ -127,8 +127,8 @@ class ValueGradient:
                     columns = _ids(column[int(i)] for i in positions)
                     self._goal_relations.append((columns, part, goal, quat))
         # The axes along which each tool is displaced: across only (x, y) unless the
-        # correction keeps the gradient's vertical part.
-        self._axes = 3 if config.gradient_vertical else 2
+        # correction keeps the gradient's vertical part, or its upward part.
+        self._axes = 3 if config.gradient_vertical or config.gradient_hold_back else 2
         self._bases = {s: np.asarray(bases[s], dtype=float) for s in SIDES}
         self._leader_gain = {s: np.asarray(leader_gains[s], dtype=float) for s in SIDES}
         self._slices = action_slices()
@@ -222,39 +222,49 @@ class ValueGradient:
                     block[:, columns] += sign * rows[:axes]
         return steps
 
-    def _gradients(self, s: np.ndarray, a: np.ndarray, jacobians: Mapping[str, Pose]) -> np.ndarray:
+    def _gradients(
+        self, s: np.ndarray, a: np.ndarray, jacobians: Mapping[str, Pose]
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Each tool's value gradient (value per metre, world frame; ``3 * len(SIDES)``) at
         one observation ``s``: central differences over ``+-gradient_step`` along the
-        consistent steps of each tool, in one batched pass. The goal value reads the
-        displaced parts alone (its exact slope, tried at ``a1956aa``, agreed less with the
-        oracle and completed fewer validation trials than these 5 mm differences, which
-        smooth the fitted value's small wiggles), along x and y only where the correction
-        goes across (its vertical entries are then 0, not measured); the critic and the
-        failure head score the displaced states, joints and all, at the operator's
-        command ``a``, along all three axes."""
+        consistent steps of each tool, in one batched pass; and how far a unit upward step
+        of each tool raises the parts it holds over their goals (``len(SIDES)``; negative
+        for a hand that holds the goal, 0 where the vertical is not displaced). The goal
+        value reads the displaced parts alone (its exact slope, tried at ``a1956aa``,
+        agreed less with the oracle and completed fewer validation trials than these 5 mm
+        differences, which smooth the fitted value's small wiggles), along x and y only
+        where the correction goes across (its vertical entries are then 0, not measured);
+        the critic and the failure head score the displaced states, joints and all, at
+        the operator's command ``a``, along all three axes."""
         step = self.config.gradient_step
         goal = self.goal_value if self.config.gradient_value == "goal" else None
+        lift = np.zeros(len(SIDES))
         if goal is not None:
             tools = {side: position for side, (position, _) in jacobians.items()}
-            h = step * self._goal_steps(s, tools)
+            steps = self._goal_steps(s, tools)
+            h = step * steps
             x = s[goal.inputs]
             values = goal.success_of_inputs(np.concatenate([x + h, x - h]))
             n, axes = len(h), self._axes
             diff = (values[:n] - values[n:]) / (2 * step)
             if axes == 3:
-                return diff
+                for columns, *_ in self._goal_relations:
+                    lift += steps[2::3, columns[2]]
+                return diff, lift
             out = np.zeros(3 * len(SIDES))
             for i in range(len(SIDES)):
                 out[3 * i : 3 * i + axes] = diff[axes * i : axes * i + axes]
-            return out
+            return out, lift
         steps = self._steps(s, jacobians, joints=True)
+        for positions, *_ in self._relations:
+            lift += steps[2::3, positions[2]]
         h = step * steps
         displaced = np.concatenate([s + h, s - h])
         commands = np.repeat(a[None], len(displaced), axis=0)
         q_d, p_d, _ = self.model.evaluate(displaced, commands, True, self.model.directions[0])
         values = self._values(q_d, p_d)
         n = len(steps)
-        return (values[:n] - values[n:]) / (2 * step)
+        return (values[:n] - values[n:]) / (2 * step), lift
 
     def _values(self, q: np.ndarray, p: np.ndarray | None) -> np.ndarray:
         """The configured critic value (``q`` or ``aux``) from the critic's raw scores
@@ -282,10 +292,13 @@ class ValueGradient:
         if goal is not None and not goal.covers(s64[None])[0]:  # outside where it was fitted
             return score, failure, {}, correction
         jacobians = {side: self._tool(s64[self._follower[side]], side) for side in SIDES}
-        diff = self._gradients(s64, a64, jacobians)
+        diff, lift = self._gradients(s64, a64, jacobians)
         gradients = {side: diff[3 * i : 3 * i + 3] for i, side in enumerate(SIDES)}
-        for side, grad in gradients.items():
-            if not c.gradient_vertical:
+        for i, (side, grad) in enumerate(gradients.items()):
+            # Holding back: the vertical part is kept where it raises the held part over
+            # its goal (a hand holding the goal lowers it), never where it pushes in.
+            holds_back = c.gradient_hold_back and grad[2] * lift[i] > 0.0
+            if not c.gradient_vertical and not holds_back:
                 grad = grad * ACROSS
             norm = math.sqrt(float(grad @ grad))
             if not math.isfinite(norm) or norm == 0.0:

@@ -60,9 +60,17 @@ class PenUncap(Task):
     group = 1
     description = "left lifts a pen from its holder, right pulls the cap off, pen set on target"
     tracked_bodies = ("pen", "cap", "holder")
-    # The cap in the pen's frame (one hand pulls it along the pen the other holds), and
-    # the pen in its holder's (it comes out along the holder's axis).
-    goal_frames = (GoalFrame("cap", "pen"), GoalFrame("pen", "holder"))
+    # The target mark, placed at random, as the camera shows it to the operator: without
+    # it a learner cannot tell a pen set down on the mark from one set down beside it.
+    goal_sites = ("pen_target",)
+    # The cap in the pen's frame (one hand pulls it along the pen the other holds), the
+    # pen in its holder's (it comes out along the holder's axis), and the pen's bottom
+    # (its origin) from the target mark's centre.
+    goal_frames = (
+        GoalFrame("cap", "pen"),
+        GoalFrame("pen", "holder"),
+        GoalFrame("pen", "pen_target"),
+    )
 
     def add_objects(self, spec: mujoco.MjSpec, scene: SceneConfig) -> None:
         """Holder (a heavy open square tube), pen, and its cap on a friction slide."""
@@ -125,7 +133,8 @@ class PenUncap(Task):
         set_free_pose(model, data, "holder", [*xy, z + 0.0005])
         set_free_pose(model, data, "pen", [*xy, z + 0.0045])
         data.qpos[model.jnt_qposadr[model.joint("cap_slide").id]] = 0.0
-        model.site("pen_target").pos[:2] = np.array([0.56, -0.06]) + rng.uniform(-0.02, 0.02, 2)
+        target = np.array([0.56, -0.06]) + rng.uniform(-0.02, 0.02, 2) + self.goal_shift
+        model.site("pen_target").pos[:2] = target
         self._uncapped = False
         self._lifted = False
         self._rest_z = z + 0.0045
