@@ -71,6 +71,8 @@ class Args:
     draws: int = 2000  # bootstrap resamples
     workers: int = 2
     json: Path | None = None  # also write every row here (what the rescue plot reads)
+    # Score only the directions whose labels start with one of these (none: every one).
+    only: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -99,6 +101,9 @@ def _directions(model: NumpyModel) -> list[tuple[str, str, GuidanceConfig]]:
         out.append(("default (goal value, across only)", default.direction, default))
         held_back = replace(default, gradient_hold_back=True)
         out.append(("goal value, across and holding back", default.direction, held_back))
+    if model.goal_value is not None and model.dynamics is not None:
+        lookahead = GuidanceConfig(direction="model")
+        out.append(("model (look-ahead, goal value)", "model", lookahead))
     return out
 
 
@@ -195,6 +200,8 @@ def main(args: Args) -> None:
     print("|---|---|---|---|---|")
     rows = []
     for label, direction, config in _directions(model):
+        if args.only and not label.startswith(args.only):
+            continue
         scorer = with_direction(model, get_task(args.task), config)
         for name, split in splits.items():
             a = split.approach

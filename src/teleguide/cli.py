@@ -387,11 +387,21 @@ def train(
     labels: Path | None = None,
 ) -> None:
     """Train the critic and actor on a dataset; writes the checkpoint, losses.csv,
-    metrics.json and scores.png to ``out`` (resumes from ``out/train_state``)."""
+    metrics.json and scores.png to ``out`` (resumes from ``out/train_state``); with
+    ``--dynamics-steps`` > 0, then the look-ahead model of the ``model`` direction
+    (``dynamics.safetensors``, on the simulated platform's geometry)."""
     from teleguide.learn.train import train as run
 
     metrics = run(dataset, out, config, labels=labels)
     print(dumps({k: metrics[k] for k in SUMMARY_KEYS}, indent=2))
+    if config.dynamics_steps > 0:
+        from teleguide.sim.lookahead import fit_lookahead
+
+        meta = fit_lookahead(out, config)
+        print(
+            f"look-ahead model: {meta['examples']} chunks, variance left by the rigid motion "
+            f"{meta['unexplained_rigid']:.3f}, by the fitted model {meta['unexplained_fitted']:.3f}"
+        )
 
 
 def score(

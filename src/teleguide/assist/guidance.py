@@ -66,7 +66,7 @@ Law = Literal["attractor", "correction", "anisotropic"]
 LAWS: tuple[Law, ...] = get_args(Law)
 RiskSource = Literal["q", "warning", "max", "none"]
 RISK_SOURCES: tuple[RiskSource, ...] = get_args(RiskSource)
-Direction = Literal["actor", "chunk", "prior", "value_gradient"]
+Direction = Literal["actor", "chunk", "prior", "value_gradient", "model"]
 DIRECTIONS: tuple[Direction, ...] = get_args(Direction)
 GradientValue = Literal["q", "aux", "goal"]
 GRADIENT_VALUES: tuple[GradientValue, ...] = get_args(GradientValue)
@@ -133,6 +133,13 @@ class GuidanceConfig:
     # value falls as the held part goes down (a misaligned peg over the rim), as the
     # oracle holds a misaligned part back; going down stays the operator's.
     gradient_hold_back: bool = False
+    # The "model" direction (teleguide.learn.lookahead): candidate tool motions of
+    # gradient_step (m) over the chunk around the operator's, scored by the goal value where the
+    # look-ahead model says they lead (trained with LearnConfig.dynamics_steps > 0), less
+    # lookahead_pessimism per metre of its members' spread, and averaged with weights
+    # exp(score / lookahead_temperature) (success probability).
+    lookahead_temperature: float = 0.01
+    lookahead_pessimism: float = 10.0
 
     def __post_init__(self) -> None:
         check_name("guidance law", self.law, LAWS)
@@ -144,6 +151,15 @@ class GuidanceConfig:
             raise ConfigError(
                 "GuidanceConfig.gradient_step, gradient_cap and gradient_saturation must be > 0; "
                 f"got {gradient}"
+            )
+        if not (math.isfinite(self.lookahead_temperature) and self.lookahead_temperature > 0):
+            raise ConfigError(
+                "GuidanceConfig.lookahead_temperature must be > 0; got "
+                f"{self.lookahead_temperature}"
+            )
+        if not (math.isfinite(self.lookahead_pessimism) and self.lookahead_pessimism >= 0):
+            raise ConfigError(
+                f"GuidanceConfig.lookahead_pessimism must be >= 0; got {self.lookahead_pessimism}"
             )
         if not (math.isfinite(self.kappa_warning) and self.kappa_warning > 0):
             raise ConfigError(f"GuidanceConfig.kappa_warning must be > 0; got {self.kappa_warning}")
@@ -226,8 +242,8 @@ class Guidance:
             raise ConfigError(
                 f"guidance direction {config.direction!r}: the model has "
                 f"{', '.join(model.directions)} (chunk and prior: train with --chunk-frames, "
-                "which resumes a finished checkpoint; value_gradient: a session with object "
-                "poses adds it; or set --guidance.direction actor)"
+                "which resumes a finished checkpoint; value_gradient and model: a session "
+                "with object poses adds them; or set --guidance.direction actor)"
             )
         reads_warning = config.risk in ("warning", "max")
         self.warning = model.warning if model is not None and reads_warning else None

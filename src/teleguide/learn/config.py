@@ -77,13 +77,26 @@ class LearnConfig:
     # The goal value (learn/goal_value.py), trained after the critic and actor: the episode's
     # success from the goal-frame positions alone (<part>@<goal>.x/y/z among the object
     # features), for the value_gradient direction (GuidanceConfig.gradient_value "goal"):
-    # goal_value_members 2 x goal_value_hidden SiLU MLPs, goal_value_steps updates each, on
+    # goal_value_members MLPs of 2 x goal_value_hidden SiLU units, goal_value_steps updates each, on
     # the frames with a part within goal_value_radius (m) of its goal. 0 steps, or a dataset
     # without goal frames: none.
     goal_value_steps: int = 3000
     goal_value_hidden: int = 64
     goal_value_members: int = 5
     goal_value_radius: float = 0.15
+    # The look-ahead model (learn/dynamics.py), for the "model" direction: where the
+    # goal-frame positions will be dynamics_frames frames on, from where they are and
+    # where the commanded tool motion would carry the held parts rigidly (the arms'
+    # kinematics), as dynamics_members MLPs of 2 x dynamics_hidden SiLU units fitting
+    # what contact and slip change, dynamics_steps updates each, on the goal value's
+    # frames. Fitted after the checkpoint is written, on the simulated platform's
+    # geometry (teleguide train; 0 steps: none, the default). 3 frames (0.12 s), not 10:
+    # on peg's held-out frames the direction's agreement with the oracle fell from +0.53
+    # at 3 to +0.17 at 10 (docs/results/directions.md).
+    dynamics_steps: int = 0
+    dynamics_frames: int = 3
+    dynamics_hidden: int = 64
+    dynamics_members: int = 5
     # Calibration: Q_min, Q_max at robust quantiles of Q(s, a_data) over the training
     # set; tau at a low quantile of the normalised score over successful trajectories.
     q_low_quantile: float = 0.02
@@ -180,6 +193,9 @@ class LearnConfig:
         need(self.goal_value_hidden >= 1, "goal_value_hidden", ">= 1")
         need(self.goal_value_members >= 1, "goal_value_members", ">= 1")
         need(self.goal_value_radius > 0, "goal_value_radius", "> 0 m")
+        need(self.dynamics_steps >= 0, "dynamics_steps", ">= 0 (0: no look-ahead model)")
+        for name in ("dynamics_frames", "dynamics_hidden", "dynamics_members"):
+            need(getattr(self, name) >= 1, name, ">= 1")
 
     @property
     def q_bound(self) -> float:

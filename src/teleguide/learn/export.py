@@ -21,6 +21,7 @@ from teleguide.learn.config import PRIOR_STD_RANGE
 from teleguide.learn.risk import RISK_FILE, Risk
 
 GOAL_VALUE_FILE, GOAL_VALUE_META = "goal_value.safetensors", "goal_value.json"
+DYNAMICS_FILE, DYNAMICS_META = "dynamics.safetensors", "dynamics.json"
 
 # What a checkpoint that does not record its observation read (before it was recorded).
 OLDER_OBSERVATION = ("observation.state", "observation.environment_state")
@@ -206,6 +207,64 @@ class GoalValue:
         return np.add.reduce(_sigmoid(logit), axis=0) / self._members
 
 
+class GoalDynamics:
+    """The look-ahead model (:mod:`teleguide.learn.dynamics`): where the goal value's
+    inputs will be ``frames`` frames (``seconds``) on, from where they are ``x`` and where
+    the commanded tool motion would carry them rigidly ``delta`` (NumPy, batch first)."""
+
+    def __init__(
+        self, weights: dict[str, np.ndarray], inputs: Sequence[int], frames: int, seconds: float
+    ) -> None:
+        w = {k: np.asarray(v, dtype=np.float64) for k, v in weights.items()}
+        self.inputs = np.asarray(inputs, dtype=np.intp)
+        self.frames, self.seconds = int(frames), float(seconds)
+        members = sorted({k.split(".")[0] for k in w if k.startswith("net")})
+        n = len(self.inputs)
+        if not members or w[f"{members[0]}.0.weight"].shape[1] != 2 * n:
+            raise CheckpointError(
+                f"look-ahead model reads {2 * n} inputs; its {len(members)} networks' first "
+                "layers take another number"
+            )
+        self._members = len(members)
+        self._x_mean, self._x_std = w["x_mean"], w["x_std"]
+        self._d_std, self._r_std = w["delta_std"], w["residual_std"]
+        self._first = np.concatenate([w[f"{m}.0.weight"].T for m in members], axis=1)
+        self._first_b = np.concatenate([w[f"{m}.0.bias"] for m in members])
+        self._second = np.stack([w[f"{m}.2.weight"].T for m in members])
+        self._second_b = np.stack([w[f"{m}.2.bias"][None] for m in members])
+        self._out = np.stack([w[f"{m}.4.weight"].T for m in members])  # (members, hidden, n)
+        self._out_b = np.stack([w[f"{m}.4.bias"][None] for m in members])
+
+    @classmethod
+    def load(cls, directory: Path | str) -> GoalDynamics | None:
+        """The look-ahead model saved in a checkpoint directory, or None where it has none."""
+        directory = Path(directory)
+        path, meta_path = directory / DYNAMICS_FILE, directory / DYNAMICS_META
+        if not path.is_file():
+            return None
+        try:
+            meta = json.loads(meta_path.read_text())
+            return cls(load_file(path), meta["inputs"], meta["frames"], meta["seconds"])
+        except (OSError, ValueError, KeyError, SafetensorError) as error:
+            raise CheckpointError(f"{path}: not a look-ahead model ({error!r})") from None
+
+    def predict(self, x: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The members' mean predicted change of the inputs (B, inputs: the rigid motion
+        ``delta`` plus what contact and slip change) and their spread (B,: the RMS over
+        members of their distance from that mean, metres), for current inputs ``x`` and
+        rigid motions ``delta`` (B, inputs)."""
+        x = np.asarray(x, dtype=np.float64)
+        delta = np.asarray(delta, dtype=np.float64)
+        z = np.concatenate([(x - self._x_mean) / self._x_std, delta / self._d_std], axis=1)
+        z1 = z @ self._first + self._first_b
+        h = (z1 * _sigmoid(z1)).reshape(len(z), self._members, -1).transpose(1, 0, 2)
+        z2 = np.matmul(h, self._second) + self._second_b
+        residual = (np.matmul(z2 * _sigmoid(z2), self._out) + self._out_b) * self._r_std
+        mean = residual.mean(axis=0)  # (B, inputs)
+        spread = np.sqrt(np.square(residual - mean).sum(axis=2).mean(axis=0))
+        return delta + mean, spread
+
+
 def _sigmoid(z: np.ndarray) -> np.ndarray:
     """The logistic function by tanh, which cannot overflow: ``0.5 + 0.5 tanh(z / 2)``,
     in one new array."""
@@ -230,8 +289,10 @@ class NumpyModel:
         w = {k: np.asarray(v, dtype=np.float32) for k, v in weights.items()}
         self.calibration = calibration
         self.warning = warning  # the failure warning fitted with it (risk.json)
-        # The success value of the goal-frame positions (learn/goal_value.py), where trained.
+        # The success value of the goal-frame positions (learn/goal_value.py), and the
+        # look-ahead model of them (learn/dynamics.py), where trained.
         self.goal_value: GoalValue | None = None
+        self.dynamics: GoalDynamics | None = None
         self.observation_keys = tuple(observation_keys)
         self.q_bound = float(q_bound)
         obs_mean, obs_std = w["norm.obs_mean"], w["norm.obs_std"]
@@ -295,6 +356,7 @@ class NumpyModel:
                 f"{weights_path}: not the tensors of a teleguide model ({error!r})"
             ) from None
         model.goal_value = GoalValue.load(directory)
+        model.dynamics = GoalDynamics.load(directory)
         return model
 
     def _inputs(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:

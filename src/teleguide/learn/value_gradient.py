@@ -202,13 +202,16 @@ class ValueGradient:
             blocks.append(block)
         return np.concatenate(blocks)
 
-    def _goal_steps(self, s: np.ndarray, tools: Mapping[str, np.ndarray]) -> np.ndarray:
+    def _goal_steps(
+        self, s: np.ndarray, tools: Mapping[str, np.ndarray], axes: int | None = None
+    ) -> np.ndarray:
         """What a unit step of each tool changes in the goal value's inputs: ``(axes *
         len(SIDES), inputs)``, row ``axes * i + k`` for side ``i``'s tool along world axis
-        ``k`` (the rows of :meth:`_steps` on the goal value's inputs alone, for the
-        ``self._axes`` axes it is displaced along). ``tools`` are each side's position."""
+        ``k`` (the rows of :meth:`_steps` on the goal value's inputs alone, for the first
+        ``axes`` axes, by default the ``self._axes`` it is displaced along). ``tools`` are
+        each side's position."""
         held = self._held(s, tools)
-        axes = self._axes
+        axes = self._axes if axes is None else axes
         steps = np.zeros((axes * len(SIDES), len(self.goal_value.inputs)))  # type: ignore[union-attr]
         for i, side in enumerate(SIDES):
             moved = {b for b, h in held.items() if h == side}
@@ -265,6 +268,20 @@ class ValueGradient:
         values = self._values(q_d, p_d)
         n = len(steps)
         return (values[:n] - values[n:]) / (2 * step), lift
+
+    def free_motion(self, s: np.ndarray, a: np.ndarray, seconds: float) -> np.ndarray:
+        """How far the goal value's inputs would move in ``seconds`` if the parts each hand
+        holds moved rigidly with its tool at the joint-velocity command ``a`` (action
+        units) from the raw observation ``s``: the arms' kinematics and the grasp alone,
+        no contact (what :mod:`teleguide.learn.dynamics` corrects)."""
+        s64, a64 = np.asarray(s, dtype=np.float64), np.asarray(a, dtype=np.float64)
+        jacobians = {side: self._tool(s64[self._follower[side]], side) for side in SIDES}
+        tools = {side: position for side, (position, _) in jacobians.items()}
+        steps = self._goal_steps(s64, tools, axes=3)
+        velocity = np.concatenate(
+            [jacobians[side][1][:3] @ a64[self._slices[side]] for side in SIDES]
+        )
+        return seconds * (velocity @ steps)
 
     def _values(self, q: np.ndarray, p: np.ndarray | None) -> np.ndarray:
         """The configured critic value (``q`` or ``aux``) from the critic's raw scores

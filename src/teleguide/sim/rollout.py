@@ -31,6 +31,8 @@ from teleguide.data.schema import (
 )
 from teleguide.errors import ConfigError
 from teleguide.learn.export import NumpyModel
+from teleguide.learn.lookahead import DIRECTION as LOOKAHEAD
+from teleguide.learn.lookahead import Lookahead
 from teleguide.learn.value_gradient import DIRECTION, ValueGradient
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
@@ -345,9 +347,10 @@ def load_model(path: Path | str | AssistModel | None, task: Task) -> AssistModel
 def with_direction(
     model: AssistModel, task: Task, config: GuidanceConfig, scene: SceneConfig = SceneConfig()
 ) -> AssistModel:
-    """``model``, with the ``value_gradient`` direction added where ``config`` takes it
-    (it needs the task's object features, the arms' bases and the couplings)."""
-    if config.direction != DIRECTION or DIRECTION in model.directions:
+    """``model``, with the ``value_gradient`` or ``model`` direction added where
+    ``config`` takes it (they need the task's object features, the arms' bases and the
+    couplings)."""
+    if config.direction not in (DIRECTION, LOOKAHEAD) or config.direction in model.directions:
         return model
     platform = _platform(task, scene)  # compiled once per process
     bases = {
@@ -357,7 +360,11 @@ def with_direction(
     gains = {s: platform.couplings[s].gain for s in SIDES}
     kinematics = ArmKinematics(scene.follower)
     goal = model.goal_value if isinstance(model, NumpyModel) else None
-    return ValueGradient(model, task.feature_names(), bases, gains, config, kinematics, goal)
+    names = task.feature_names()
+    if config.direction == LOOKAHEAD:
+        dynamics = model.dynamics if isinstance(model, NumpyModel) else None
+        return Lookahead(model, names, bases, gains, config, kinematics, goal, dynamics)
+    return ValueGradient(model, names, bases, gains, config, kinematics, goal)
 
 
 def _session(
