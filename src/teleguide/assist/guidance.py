@@ -133,6 +133,9 @@ class GuidanceConfig:
     # value falls as the held part goes down (a misaligned peg over the rim), as the
     # oracle holds a misaligned part back; going down stays the operator's.
     gradient_hold_back: bool = False
+    # The vertical part, where it holds back, times this: the goal value's slope is mostly
+    # across (the offset decides), so its upward part alone resists a push down weakly.
+    gradient_hold_back_gain: float = 1.0
     # The "model" direction (teleguide.learn.lookahead): candidate tool motions of
     # gradient_step (m) over the chunk around the operator's, scored by the goal value where the
     # look-ahead model says they lead (trained with LearnConfig.dynamics_steps > 0), less
@@ -146,10 +149,16 @@ class GuidanceConfig:
         check_name("guidance risk", self.risk, RISK_SOURCES)
         check_name("guidance direction", self.direction, DIRECTIONS)
         check_name("gradient value", self.gradient_value, GRADIENT_VALUES)
-        gradient = (self.gradient_step, self.gradient_cap, self.gradient_saturation)
+        gradient = (
+            self.gradient_step,
+            self.gradient_cap,
+            self.gradient_saturation,
+            self.gradient_hold_back_gain,
+        )
         if not all(math.isfinite(x) and x > 0 for x in gradient):
             raise ConfigError(
-                "GuidanceConfig.gradient_step, gradient_cap and gradient_saturation must be > 0; "
+                "GuidanceConfig.gradient_step, gradient_cap, gradient_saturation and "
+                "gradient_hold_back_gain must be > 0; "
                 f"got {gradient}"
             )
         if not (math.isfinite(self.lookahead_temperature) and self.lookahead_temperature > 0):

@@ -317,6 +317,8 @@ class ValueGradient:
             holds_back = c.gradient_hold_back and grad[2] * lift[i] > 0.0
             if not c.gradient_vertical and not holds_back:
                 grad = grad * ACROSS
+            elif holds_back and c.gradient_hold_back_gain != 1.0:
+                grad = grad * np.array([1.0, 1.0, c.gradient_hold_back_gain])
             norm = math.sqrt(float(grad @ grad))
             if not math.isfinite(norm) or norm == 0.0:
                 continue  # a flat or broken value asks for nothing
