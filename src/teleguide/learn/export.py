@@ -7,9 +7,10 @@ NumPy reader and evaluates the same layers as :mod:`teleguide.learn.networks`.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 from safetensors import SafetensorError
@@ -22,6 +23,7 @@ from teleguide.learn.risk import RISK_FILE, Risk
 
 GOAL_VALUE_FILE, GOAL_VALUE_META = "goal_value.safetensors", "goal_value.json"
 DYNAMICS_FILE, DYNAMICS_META = "dynamics.safetensors", "dynamics.json"
+_T = TypeVar("_T")
 
 # What a checkpoint that does not record its observation read (before it was recorded).
 OLDER_OBSERVATION = ("observation.state", "observation.environment_state")
@@ -137,6 +139,21 @@ class _ChunkCritic:
         return candidates[np.arange(len(candidates)), best]
 
 
+def _load_beside(
+    directory: Path, weights: str, meta: str, what: str, build: Callable[[dict, dict], _T]
+) -> _T | None:
+    """``build(weights, meta)`` from a file of weights and its JSON beside a checkpoint,
+    or None where the checkpoint has none; a :class:`CheckpointError` naming the file when
+    either is unreadable or not ``what`` it should be."""
+    path = directory / weights
+    if not path.is_file():
+        return None
+    try:
+        return build(load_file(path), json.loads((directory / meta).read_text()))
+    except (OSError, ValueError, KeyError, SafetensorError) as error:
+        raise CheckpointError(f"{path}: not {what} ({error!r})") from None
+
+
 def near_goal(x: np.ndarray, radius: float) -> np.ndarray:
     """Rows of goal-frame positions ``x`` (N, 3 R: x, y, z per relation) with some part
     within ``radius`` metres of its goal."""
@@ -175,15 +192,13 @@ class GoalValue:
     @classmethod
     def load(cls, directory: Path | str) -> GoalValue | None:
         """The goal value saved in a checkpoint directory, or None where it has none."""
-        directory = Path(directory)
-        path, meta_path = directory / GOAL_VALUE_FILE, directory / GOAL_VALUE_META
-        if not path.is_file():
-            return None
-        try:
-            meta = json.loads(meta_path.read_text())
-            return cls(load_file(path), meta["inputs"], float(meta.get("radius_m", np.inf)))
-        except (OSError, ValueError, KeyError, SafetensorError) as error:
-            raise CheckpointError(f"{path}: not a goal value ({error!r})") from None
+        return _load_beside(
+            Path(directory),
+            GOAL_VALUE_FILE,
+            GOAL_VALUE_META,
+            "a goal value",
+            lambda w, meta: cls(w, meta["inputs"], float(meta.get("radius_m", np.inf))),
+        )
 
     def covers(self, s: np.ndarray) -> np.ndarray:
         """Whether each raw observation lies where the value was fitted (a part within its
@@ -238,15 +253,13 @@ class GoalDynamics:
     @classmethod
     def load(cls, directory: Path | str) -> GoalDynamics | None:
         """The look-ahead model saved in a checkpoint directory, or None where it has none."""
-        directory = Path(directory)
-        path, meta_path = directory / DYNAMICS_FILE, directory / DYNAMICS_META
-        if not path.is_file():
-            return None
-        try:
-            meta = json.loads(meta_path.read_text())
-            return cls(load_file(path), meta["inputs"], meta["frames"], meta["seconds"])
-        except (OSError, ValueError, KeyError, SafetensorError) as error:
-            raise CheckpointError(f"{path}: not a look-ahead model ({error!r})") from None
+        return _load_beside(
+            Path(directory),
+            DYNAMICS_FILE,
+            DYNAMICS_META,
+            "a look-ahead model",
+            lambda w, meta: cls(w, meta["inputs"], meta["frames"], meta["seconds"]),
+        )
 
     def predict(self, x: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The members' mean predicted change of the inputs (B, inputs: the rigid motion
