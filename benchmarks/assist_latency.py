@@ -9,7 +9,8 @@ goal value's slope on ``peg_insert``'s object features (its forward and backward
 Jacobians, the critic's score). Beside it, side by side: the station's direction (the
 prior's mean), the actor's with 3x128 and 3x256 networks, the chunk direction (the chunk
 critic ranking the operator's command, the prior's mean and 16 draws), the prior with the
-features with memory, and the critic's value gradient (twelve displaced states). The last
+features with memory, the critic's value gradient (twelve displaced states) and the
+``model`` direction (13 candidates through a look-ahead model and the goal value). The last
 two lines read ``policy tick p99 us: <n>`` and ``servo tick p99 us: <n>``, for the default.
 """
 
@@ -39,7 +40,7 @@ from teleguide.data.schema import (
 from teleguide.learn import checkpoint
 from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import LearnConfig
-from teleguide.learn.export import GoalValue, NumpyModel
+from teleguide.learn.export import GoalDynamics, GoalValue, NumpyModel
 from teleguide.learn.goal_value import goal_inputs
 from teleguide.learn.networks import Model
 from teleguide.sim.rollout import with_direction
@@ -79,14 +80,18 @@ def _guidance(
         )
         bundle = NumpyModel.load(tmp)
     assisting: AssistModel = bundle
-    if direction != "value_gradient":
+    if direction not in ("value_gradient", "model"):
         guidance_config = GuidanceConfig(direction=direction)  # type: ignore[arg-type]
     else:  # on the peg task's object features, with a goal value where gradient says so
-        guidance_config = GuidanceConfig(direction="value_gradient", gradient_value=gradient)
+        guidance_config = GuidanceConfig(
+            direction=direction,  # type: ignore[arg-type]
+            gradient_value=gradient,  # type: ignore[arg-type]
+        )
         if gradient == "goal":
             names = get_task(GRADIENT_TASK).feature_names()
             inputs = goal_inputs(config.observation_keys, names)
             bundle.goal_value = _goal_value(inputs, config.goal_value_members)
+            bundle.dynamics = _dynamics(inputs, config.dynamics_members)
         assisting = with_direction(bundle, get_task(GRADIENT_TASK), guidance_config)
     guidance = Guidance(
         assisting, guidance_config, action_slices(), {s: np.ones(N_JOINTS) for s in SIDES}
@@ -105,6 +110,25 @@ def _goal_value(inputs: list[int], members: int, hidden: int = 64) -> GoalValue:
             w[f"net{m}.{i}.weight"] = rng.normal(size=(n_out, n_in)) / np.sqrt(n_in)
             w[f"net{m}.{i}.bias"] = np.zeros(n_out)
     return GoalValue(w, inputs)
+
+
+def _dynamics(inputs: list[int], members: int, hidden: int = 64) -> GoalDynamics:
+    """A look-ahead model of the default size with random weights."""
+    rng = np.random.default_rng(2)
+    n = len(inputs)
+    w = {
+        "x_mean": np.zeros(n),
+        "x_std": np.full(n, 0.05),
+        "delta_std": np.full(n, 0.01),
+        "residual_std": np.full(n, 0.001),
+    }
+    for m in range(members):
+        for i, (n_in, n_out) in zip(
+            (0, 2, 4), ((2 * n, hidden), (hidden, hidden), (hidden, n)), strict=True
+        ):
+            w[f"net{m}.{i}.weight"] = rng.normal(size=(n_out, n_in)) / np.sqrt(n_in)
+            w[f"net{m}.{i}.bias"] = np.zeros(n_out)
+    return GoalDynamics(w, inputs, 3, 0.12)
 
 
 def _time(calls: int, *ticks) -> list[np.ndarray]:
@@ -161,6 +185,8 @@ def main(calls: int = 10_000) -> None:
         ),
         # Twelve displaced states through both critics, and two Jacobians, per tick.
         "value_gradient_q": (LearnConfig(chunk_frames=0), "value_gradient", "q", gradient_dim),
+        # The look-ahead: 13 candidates through the look-ahead model and the goal value.
+        "model": (LearnConfig(chunk_frames=0), "model", "goal", gradient_dim),
     }
     for name, (config, direction, gradient, env_dim) in sizes.items():
         guidance, weight_bytes = _guidance(config, env_dim, direction, gradient or "goal")
@@ -204,6 +230,7 @@ def main(calls: int = 10_000) -> None:
     print(f"policy tick p99, with the features with memory: {p99['memory']:.1f} us")
     print(f"policy tick p99, the station's (the prior's mean): {p99['prior']:.1f} us")
     print(f"policy tick p99, value_gradient of Q~: {p99['value_gradient_q']:.1f} us")
+    print(f"policy tick p99, the model direction (look-ahead): {p99['model']:.1f} us")
     print("goals: policy tick p99 <= 150 us, servo tick p99 <= 15 us")
     print(f"policy tick p99 us: {p99['default']:.1f}")
     print(f"servo tick p99 us: {np.percentile(servo * 1e6, 99):.1f}")
