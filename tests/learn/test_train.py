@@ -238,3 +238,17 @@ def test_an_advantage_weighted_actor_trains_resumes_and_loads(collected, tmp_pat
     a, b = _weights(tmp_path / "full"), _weights(tmp_path / "resumed")
     assert any(k.startswith("critic.value.") for k in a)
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_cli_train_fits_the_look_ahead_model_when_asked(collected, tmp_path, monkeypatch, capsys):
+    from teleguide.cli import main
+
+    out = tmp_path / "m"
+    argv = ["teleguide", "train", "--dataset", str(collected), "--out", str(out)]
+    argv += ["--steps", "4", "--hidden", "16", "--depth", "1", "--batch-size", "32"]
+    argv += ["--n-uniform", "1", "--n-perturbed", "1", "--heldout-fraction", "0.34"]
+    argv += ["--chunk-frames", "0", "--goal-value-steps", "10", "--dynamics-steps", "5"]
+    monkeypatch.setattr("sys.argv", argv)
+    main()
+    assert "look-ahead model:" in capsys.readouterr().out.splitlines()[-1]
+    assert (out / "dynamics.safetensors").is_file() and (out / "dynamics.json").is_file()
