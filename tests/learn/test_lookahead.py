@@ -23,7 +23,7 @@ from tests.learn.test_value_gradient import (
 from teleguide.arms import SIDES
 from teleguide.assist.guidance import GuidanceConfig
 from teleguide.data.goal_frames import quat_matrix
-from teleguide.errors import ConfigError
+from teleguide.errors import CheckpointError, ConfigError
 from teleguide.learn.dynamics import train_dynamics
 from teleguide.learn.export import GoalDynamics, NumpyModel
 from teleguide.learn.lookahead import DIRECTION, Lookahead
@@ -55,7 +55,7 @@ def test_the_look_ahead_model_learns_what_the_rim_stops(tmp_path):
 def test_a_corrupt_look_ahead_model_is_named(tmp_path):
     (tmp_path / "dynamics.safetensors").write_bytes(b"not a safetensors file")
     (tmp_path / "dynamics.json").write_text('{"inputs": [1], "frames": 10, "seconds": 0.4}')
-    with pytest.raises(Exception, match=r"dynamics\.safetensors: not a look-ahead model"):
+    with pytest.raises(CheckpointError, match=r"dynamics\.safetensors: not a look-ahead model"):
         GoalDynamics.load(tmp_path)
 
 

@@ -282,7 +282,6 @@ class Guidance:
         self._scratch = np.zeros_like(self._torque)
         self._along = np.zeros((len(SIDES), 1))  # the leader's speed along the correction
         self._along_flat = self._along[:, 0]  # the same, as a vector (einsum writes it)
-        self._sides = SIDES  # (a local lookup is cheaper than a global one, at 500 Hz)
         self._law = {
             "attractor": self._attractor,
             "correction": self._correction_law,
@@ -384,8 +383,8 @@ class Guidance:
         active = out.valid and t - out.t <= c.watchdog_periods * c.dt_pi
         self.g_filtered += self._alpha * ((out.g if active else 0.0) - self.g_filtered)
         k_v = c.K_min + self.g_filtered * (c.K_max - c.K_min)
-        dq, want, sides = self._dq, self._want, self._sides
-        dq[0], dq[1] = dq_leader[sides[0]], dq_leader[sides[1]]
+        dq, want = self._dq, self._want
+        dq[0], dq[1] = dq_leader[SIDES[0]], dq_leader[SIDES[1]]
         if active and math.isfinite(float(np.vdot(dq, dq))):
             self._law(k_v, dq, want)
             _fast.clip(want, -c.tau_max, c.tau_max, out=want)

@@ -4,7 +4,7 @@ features: where the part is off its goal, and which arms move it there.
 Only the tasks whose failure hangs on a lateral placement have one: the peg over its hole
 (the left hand presents the socket, the right carries the peg), the cup over its target
 mark, and the uncapped pen over its target mark (the left hand carries it; a pen set down
-beside the mark is `pen_uncap`'s most common failure). Diagnostics use it to ask whether a
+beside the mark is one of `pen_uncap`'s failures). Diagnostics use it to ask whether a
 suggested motion points toward the goal.
 """
 

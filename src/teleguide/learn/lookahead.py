@@ -21,7 +21,6 @@ holds nothing), the opposite candidates cancel and nothing is asked. NumPy only.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 
@@ -97,17 +96,14 @@ class Lookahead(ValueGradient):
         c, goal, dynamics = self.config, self.goal_value, self.dynamics
         assert goal is not None  # checked at construction
         s64, a64 = np.asarray(s, dtype=np.float64), np.asarray(a, dtype=np.float64)
-        q, p, _ = self.model.evaluate(s64[None], a64[None], True, self.model.directions[0])
-        score, failure = float(q[0]), None if p is None else float(p[0])
+        score, failure = self._score(s64, a64)
         correction = np.zeros(self.act_dim)
         if not goal.covers(s64[None])[0]:
             return score, failure, {}, correction
-        jacobians = {side: self._tool(s64[self._follower[side]], side) for side in SIDES}
+        jacobians = self._tools(s64)
         tools = {side: position for side, (position, _) in jacobians.items()}
         steps = self._goal_steps(s64, tools, axes=3)  # (3 sides, inputs)
-        operator = np.concatenate(
-            [jacobians[side][1][:3] @ a64[self._slices[side]] for side in SIDES]
-        )
+        operator = self._tool_velocity(jacobians, a64)
         # Each candidate moves its tool gradient_step further over the chunk than the
         # operator's command would: the scale the value's slope is read at.
         offsets = (c.gradient_step / dynamics.seconds) * self._candidates  # (C, 3 sides) m/s
@@ -121,7 +117,7 @@ class Lookahead(ValueGradient):
         velocity = (weights / weights.sum()) @ offsets
         chosen = {side: velocity[3 * i : 3 * i + 3] for i, side in enumerate(SIDES)}
         for side, v in chosen.items():
-            if math.sqrt(float(v @ v)) > 0.0:
+            if v.any():
                 correction[self._slices[side]] += self._least(jacobians[side][1], v)
         return score, failure, chosen, correction
 

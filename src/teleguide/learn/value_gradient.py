@@ -10,11 +10,11 @@ part that hand holds by ``dx``, and the goal-frame features of those parts with 
 own command, the failure head's ``1 - p^(H)``, or the goal value
 (:mod:`teleguide.learn.goal_value`), a function of the goal-frame positions alone
 (``GuidanceConfig.gradient_value``), which asks for nothing where no part is within the
-radius it was fitted on. The gradient is central differences over ``+-dx`` along x, y and
-z: one batched pass of twelve displaced states (the goal value reads only the parts'
-goal-frame positions, so its states move nothing else). The correction is ``a_assist =
-a_tele + J_p^+ v``, the least joint motion that moves the tool at ``v``, a capped step
-along the gradient.
+radius it was fitted on. The gradient is central differences over ``+-dx`` along x and y
+(and z where the correction keeps a vertical part): one batched pass of the displaced
+states (the goal value's are its inputs alone, the parts' goal-frame positions). The
+correction is ``a_assist = a_tele + J_p^+ v``, the least joint motion that moves the tool
+at ``v``, a capped step along the gradient.
 
 This is predict-then-assist in the manner of shared autonomy's hindsight optimisation
 (Javdani et al., 2015), with the learned value in place of a known set of goals. What a
@@ -157,6 +157,20 @@ class ValueGradient:
         position, jacobian = self.kin.fk_jacobian(q)
         return position + self._bases[side], jacobian
 
+    def _tools(self, s: np.ndarray) -> dict[str, Pose]:
+        """Each side's tool position and Jacobian at one raw observation ``s``."""
+        return {side: self._tool(s[self._follower[side]], side) for side in SIDES}
+
+    def _tool_velocity(self, jacobians: Mapping[str, Pose], a: np.ndarray) -> np.ndarray:
+        """Each tool's velocity (m/s, world; ``3 * len(SIDES)``) at the joint-velocity
+        command ``a`` (action units)."""
+        return np.concatenate([jacobians[side][1][:3] @ a[self._slices[side]] for side in SIDES])
+
+    def _score(self, s: np.ndarray, a: np.ndarray) -> tuple[float, float | None]:
+        """The critic's raw score and the failure probability of one ``(s, a)``."""
+        q, p, _ = self.model.evaluate(s[None], a[None], True, self.model.directions[0])
+        return float(q[0]), None if p is None else float(p[0])
+
     @staticmethod
     def _keeping(jacobian: np.ndarray) -> np.ndarray:
         """The joint motion per unit Cartesian step of the tool with its orientation kept:
@@ -275,13 +289,10 @@ class ValueGradient:
         units) from the raw observation ``s``: the arms' kinematics and the grasp alone,
         no contact (what :mod:`teleguide.learn.dynamics` corrects)."""
         s64, a64 = np.asarray(s, dtype=np.float64), np.asarray(a, dtype=np.float64)
-        jacobians = {side: self._tool(s64[self._follower[side]], side) for side in SIDES}
+        jacobians = self._tools(s64)
         tools = {side: position for side, (position, _) in jacobians.items()}
         steps = self._goal_steps(s64, tools, axes=3)
-        velocity = np.concatenate(
-            [jacobians[side][1][:3] @ a64[self._slices[side]] for side in SIDES]
-        )
-        return seconds * (velocity @ steps)
+        return seconds * (self._tool_velocity(jacobians, a64) @ steps)
 
     def _values(self, q: np.ndarray, p: np.ndarray | None) -> np.ndarray:
         """The configured critic value (``q`` or ``aux``) from the critic's raw scores
@@ -302,13 +313,12 @@ class ValueGradient:
         joint-velocity correction."""
         c = self.config
         s64, a64 = np.asarray(s, dtype=np.float64), np.asarray(a, dtype=np.float64)
-        q, p, _ = self.model.evaluate(s64[None], a64[None], True, self.model.directions[0])
-        score, failure = float(q[0]), None if p is None else float(p[0])
+        score, failure = self._score(s64, a64)
         correction = np.zeros(self.act_dim)
         goal = self.goal_value if c.gradient_value == "goal" else None
         if goal is not None and not goal.covers(s64[None])[0]:  # outside where it was fitted
             return score, failure, {}, correction
-        jacobians = {side: self._tool(s64[self._follower[side]], side) for side in SIDES}
+        jacobians = self._tools(s64)
         diff, lift = self._gradients(s64, a64, jacobians)
         gradients = {side: diff[3 * i : 3 * i + 3] for i, side in enumerate(SIDES)}
         for i, (side, grad) in enumerate(gradients.items()):
