@@ -35,7 +35,7 @@ import tyro
 
 from teleguide.assist.guidance import GuidanceConfig
 from teleguide.data.reader import load_dataset
-from teleguide.data.schema import ACTION
+from teleguide.data.schema import ACTION, action_slices
 from teleguide.diagnostics.agreement import (
     Approach,
     approach_frames,
@@ -45,7 +45,8 @@ from teleguide.diagnostics.agreement import (
     observations,
     summary,
 )
-from teleguide.diagnostics.approach import Layout
+from teleguide.diagnostics.approach import Layout, follower_joints
+from teleguide.diagnostics.oracle import relative_velocity
 from teleguide.learn.export import NumpyModel
 from teleguide.robot.kinematics import ArmKinematics
 from teleguide.sim.episode import episode_frames
@@ -101,6 +102,9 @@ def _directions(model: NumpyModel) -> list[tuple[str, str, GuidanceConfig]]:
         out.append(("default (goal value, across only)", default.direction, default))
         held_back = replace(default, gradient_hold_back=True)
         out.append(("goal value, across and holding back", default.direction, held_back))
+        if model.near_value is not None:
+            near = replace(held_back, hold_back_value="near")
+            out.append(("goal value across, near-term value holding back", near.direction, near))
     if model.goal_value is not None and model.dynamics is not None:
         lookahead = GuidanceConfig(direction="model")
         out.append(("model (look-ahead, goal value)", "model", lookahead))
@@ -174,6 +178,27 @@ def alarm_frames(model: NumpyModel, split: Split, fps: float) -> np.ndarray:
     return smoothed[split.approach.rows] > warning.threshold
 
 
+def _holding_back(task, layout, kin, obs, correction, approach) -> tuple[float, float, float]:
+    """Where the oracle holds back and where it does not: the share of frames whose
+    correction moves the part up relative to its goal (by more than 1 mm/s), and the mean
+    upward share of its speed where the oracle holds back."""
+    slices = action_slices()
+    rows = []
+    for x, c in zip(obs, correction, strict=True):
+        joints = follower_joints(x[layout.state])
+        rows.append(relative_velocity(task, kin, joints, {s: c[slices[s]] for s in slices}))
+    v = np.array(rows).reshape(-1, 3)
+    up, held = v[:, 2] > 1e-3, approach.oracle[:, 2] > 0
+    speed = np.linalg.norm(v, axis=1)
+    share = np.where(speed > 0, np.maximum(v[:, 2], 0) / np.maximum(speed, 1e-12), 0.0)
+    nan = float("nan")
+    return (
+        float(up[held].mean()) if held.any() else nan,
+        float(up[~held].mean()) if (~held).any() else nan,
+        float(share[held].mean()) if held.any() else nan,
+    )
+
+
 def _cells(s: dict[str, float]) -> str:
     if s["frames"] == 0:
         return "- | -"
@@ -198,7 +223,7 @@ def main(args: Args) -> None:
     )
     print("| direction | split | frames | 3-D | across |")
     print("|---|---|---|---|---|")
-    rows = []
+    rows, holds = [], []
     for label, direction, config in _directions(model):
         if args.only and not label.startswith(args.only):
             continue
@@ -210,6 +235,8 @@ def main(args: Args) -> None:
             obs, act = split.obs[a.rows], split.actions[a.rows]
             c = corrections(scorer, obs, act, direction)
             full, lateral = cosines(args.task, layout, kin, obs, c, a.oracle)
+            if config.gradient_hold_back:
+                holds.append((label, name, _holding_back(args.task, layout, kin, obs, c, a)))
             ep = split.episodes[a.rows]
             ok = np.array([split.success[int(e)] for e in ep])
             groups = {
@@ -227,6 +254,13 @@ def main(args: Args) -> None:
                 rows.append(
                     {"task": args.task, "direction": label, "split": group, "3d": s3, "across": s2}
                 )
+    if holds:
+        print("\nHolding back: the share of frames where the part is moved up, where the oracle")
+        print("holds it back and where it does not, and the upward share of the speed there\n")
+        print("| direction | split | oracle holds back: up | elsewhere: up | upward share |")
+        print("|---|---|---|---|---|")
+        for label, name, (on, off, share) in holds:
+            print(f"| {label} | {name} | {on:.0%} | {off:.0%} | {share:.2f} |")
     if args.json is not None:
         args.json.write_text(json.dumps(finite_or_none(rows), indent=1) + "\n")
 

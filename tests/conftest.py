@@ -82,6 +82,7 @@ def tiny_learn_config(**changes):
         "heldout_fraction": 0.34,
         "chunk_steps": 20,
         "goal_value_steps": 20,
+        "near_value_steps": 20,
     }
     return LearnConfig(**{**small, **changes})
 

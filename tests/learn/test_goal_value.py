@@ -3,14 +3,24 @@ relative to the goal, and its NumPy inference gives what the network gives."""
 
 from __future__ import annotations
 
+import json
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from teleguide.data.labels import Label
 from teleguide.data.schema import CONTACT, ENVIRONMENT, STATE, state_names
 from teleguide.data.transitions import Transitions
 from teleguide.errors import CheckpointError, DatasetError
-from teleguide.learn.export import GOAL_VALUE_FILE, GoalValue, NumpyModel
-from teleguide.learn.goal_value import goal_inputs, train_goal_value
+from teleguide.learn.export import GOAL_VALUE_FILE, NEAR_VALUE_FILE, GoalValue, NumpyModel
+from teleguide.learn.goal_value import (
+    fit_near_value,
+    goal_inputs,
+    no_failure_within,
+    train_goal_value,
+)
 from teleguide.sim.tasks import get_task
 
 
@@ -85,3 +95,45 @@ def test_training_saves_it_beside_the_checkpoint(tiny_model):
 def test_too_few_frames_near_the_goal_is_refused(tmp_path):
     with pytest.raises(DatasetError, match="within 1e-06 m"):
         train_goal_value(_episodes(), [1, 2, 3], tmp_path, 10, radius=1e-6)
+
+
+class _Labelled:
+    """What no_failure_within reads of a dataset: its labels."""
+
+    def __init__(self, labels):
+        self.labels = labels
+
+
+def test_the_near_term_label_is_no_failure_within_the_horizon():
+    """Episode 0 fails at frame 6 of 8, episode 1 succeeds, episode 2 fails at an unknown
+    frame (its last); the rows come in any order."""
+    t = _episodes(19)
+    episodes = np.repeat([0, 1, 2], [8, 8, 3])
+    frames = np.concatenate([np.arange(8), np.arange(8), np.arange(3)])
+    order = np.random.default_rng(0).permutation(19)
+    t = Transitions(
+        **{**t.__dict__, "episode_index": episodes[order], "frame_index": frames[order]}
+    )
+    labels = {0: Label(False, 6), 1: Label(True), 2: Label(False)}
+    safe = no_failure_within(_Labelled(labels), t, horizon=2)
+    want = np.concatenate(
+        [np.arange(8) < 4, np.ones(8, bool), np.arange(3) < 0]  # from frame f - H on: failing
+    )
+    np.testing.assert_array_equal(safe, want[order])
+
+
+def test_the_near_term_value_is_trained_and_refitted_beside_the_checkpoint(tiny_model, tmp_path):
+    tiny_model = Path(shutil.copytree(tiny_model, tmp_path / "model"))  # the fixture stays whole
+    model = NumpyModel.load(tiny_model)
+    assert model.near_value is not None
+    assert list(model.near_value.inputs) == list(model.goal_value.inputs)
+    meta = json.loads((tiny_model / "near_value.json").read_text())
+    assert meta["horizon_frames"] == 50 and meta["scale_m"] == 0.01
+    before = (tiny_model / NEAR_VALUE_FILE).read_bytes()
+    fit_near_value(tiny_model)  # the same settings on the same episodes: the same weights
+    assert (tiny_model / NEAR_VALUE_FILE).read_bytes() == before
+    (tiny_model / NEAR_VALUE_FILE).write_bytes(b"not safetensors")
+    with pytest.raises(CheckpointError, match=NEAR_VALUE_FILE):
+        NumpyModel.load(tiny_model)
+    fit_near_value(tiny_model)  # and a broken one is written again
+    assert (tiny_model / NEAR_VALUE_FILE).read_bytes() == before

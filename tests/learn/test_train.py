@@ -135,6 +135,8 @@ def test_cli_train_prints_the_metrics(collected, tmp_path, monkeypatch, capsys):
         "1",
         "--heldout-fraction",
         "0.34",
+        "--near-value-steps",
+        "10",
     ]
     monkeypatch.setattr("sys.argv", argv)
     main()
@@ -247,7 +249,8 @@ def test_cli_train_fits_the_look_ahead_model_when_asked(collected, tmp_path, mon
     argv = ["teleguide", "train", "--dataset", str(collected), "--out", str(out)]
     argv += ["--steps", "4", "--hidden", "16", "--depth", "1", "--batch-size", "32"]
     argv += ["--n-uniform", "1", "--n-perturbed", "1", "--heldout-fraction", "0.34"]
-    argv += ["--chunk-frames", "0", "--goal-value-steps", "10", "--dynamics-steps", "5"]
+    argv += ["--chunk-frames", "0", "--goal-value-steps", "10", "--near-value-steps", "10"]
+    argv += ["--dynamics-steps", "5"]
     monkeypatch.setattr("sys.argv", argv)
     main()
     assert "look-ahead model:" in capsys.readouterr().out.splitlines()[-1]

@@ -265,3 +265,47 @@ def test_hold_back_keeps_the_vertical_part_only_where_it_points_up(slope, hold_b
         assert v[2] > 1e-3 and abs(v[2]) > 10 * np.linalg.norm(v[:2])
     else:
         assert np.linalg.norm(v) < 1e-9
+
+
+def _near_direction(near_value: str = "offset", present: bool = True) -> ValueGradient:
+    """The default direction across, holding back by a near-term value that falls with
+    the peg's offset from the hole (``"offset"``) or with its height alone (``"height"``)."""
+    inputs = [N_STATE + NAMES.index(f"peg@socket.{a}") for a in "xyz"]
+    config = replace(
+        GuidanceConfig(direction=DIRECTION), gradient_hold_back=True, hold_back_value="near"
+    )
+    goal = _offset_goal_value(inputs)
+    near = _offset_goal_value(inputs) if near_value == "offset" else _height_goal_value(inputs, 3.0)
+    return ValueGradient(
+        OffsetValue(), NAMES, BASES, GAINS, config, KIN, goal, near if present else None
+    )
+
+
+@pytest.mark.parametrize(
+    ("near_value", "offset", "held_back"),
+    [
+        ("offset", (0.03, -0.02), True),
+        ("offset", (0.0, 0.0), False),
+        ("height", (0.0, 0.0), False),
+    ],
+)
+def test_the_near_term_value_holds_a_misaligned_part_back(near_value, offset, held_back):
+    """Misaligned, where a move across would make a failure soon less likely, the peg is
+    held back: the hand holding it rises and the hand holding the socket sinks, sharing
+    the cap. On the hole's axis, or where only the height matters, nothing vertical."""
+    direction = _near_direction(near_value)
+    correction = direction.correction(_state(offset), np.zeros(16))
+    j = KIN.jacobian(XARM7_HOME)[:3]
+    sl = action_slices()
+    right, left = j @ correction[sl["right"]], j @ correction[sl["left"]]
+    if held_back:
+        cap = GuidanceConfig().gradient_cap
+        assert right[2] == pytest.approx(cap / 2, rel=1e-3)  # a gain of 0.19: past saturation
+        assert left[2] == pytest.approx(-right[2], rel=1e-6)
+    else:
+        assert abs(right[2]) < 1e-9 and abs(left[2]) < 1e-9
+
+
+def test_holding_back_by_the_near_term_value_needs_one():
+    with pytest.raises(ConfigError, match=r"near_value\.safetensors"):
+        _near_direction(present=False)

@@ -70,6 +70,9 @@ Direction = Literal["actor", "chunk", "prior", "value_gradient", "model"]
 DIRECTIONS: tuple[Direction, ...] = get_args(Direction)
 GradientValue = Literal["q", "aux", "goal"]
 GRADIENT_VALUES: tuple[GradientValue, ...] = get_args(GradientValue)
+# Whose upward slope holds a part back: the goal value's, or the near-term value's.
+HoldBackValue = Literal["goal", "near"]
+HOLD_BACK_VALUES: tuple[HoldBackValue, ...] = get_args(HoldBackValue)
 
 
 @dataclass(frozen=True)
@@ -136,6 +139,20 @@ class GuidanceConfig:
     # The vertical part, where it holds back, times this: the goal value's slope is mostly
     # across (the offset decides), so its upward part alone resists a push down weakly.
     gradient_hold_back_gain: float = 1.0
+    # What holds back: "goal", the goal value's upward slope (above); or "near", the
+    # near-term goal value (no failure within its horizon; LearnConfig.near_value_steps),
+    # beside the goal value's slope across, as the oracle holds back beside its steering:
+    # where a move across of hold_back_radius (m) would raise it by more than
+    # hold_back_threshold (probability), the hand holding the part rises (the one holding
+    # its goal sinks) at gradient_cap * min(1, excess / hold_back_saturation), shared. Set
+    # on peg's and cup's near-term values before any closed-loop trial: the gain is at most
+    # 0.035 with the part on its goal's axis and 0.1-0.5 with it 6-14 mm off (peg) or
+    # beyond its 12 mm tolerance (cup) within 2 cm of the goal (its upward slope instead
+    # points down on the rim, where extrapolation decides; docs/results/directions.md).
+    hold_back_value: HoldBackValue = "goal"
+    hold_back_radius: float = 0.005
+    hold_back_threshold: float = 0.04
+    hold_back_saturation: float = 0.12
     # The "model" direction (teleguide.learn.lookahead): candidate tool motions of
     # gradient_step (m) over the chunk around the operator's, scored by the goal value where the
     # look-ahead model says they lead (trained with LearnConfig.dynamics_steps > 0), less
@@ -149,6 +166,13 @@ class GuidanceConfig:
         check_name("guidance risk", self.risk, RISK_SOURCES)
         check_name("guidance direction", self.direction, DIRECTIONS)
         check_name("gradient value", self.gradient_value, GRADIENT_VALUES)
+        check_name("hold-back value", self.hold_back_value, HOLD_BACK_VALUES)
+        hold = (self.hold_back_radius, self.hold_back_threshold, self.hold_back_saturation)
+        if not (all(math.isfinite(x) for x in hold) and min(hold) >= 0 and hold[0] * hold[2] > 0):
+            raise ConfigError(
+                "GuidanceConfig.hold_back_radius and hold_back_saturation must be > 0 and "
+                f"hold_back_threshold >= 0; got {hold}"
+            )
         gradient = (
             self.gradient_step,
             self.gradient_cap,

@@ -134,6 +134,9 @@ def resume_settings(config: LearnConfig) -> dict:
         "goal_value_hidden",
         "goal_value_members",
         "goal_value_radius",
+        "near_value_steps",
+        "near_value_horizon",
+        "near_value_scale",
     )
     for name in (
         "steps",

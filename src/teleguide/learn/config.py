@@ -84,6 +84,14 @@ class LearnConfig:
     goal_value_hidden: int = 64
     goal_value_members: int = 5
     goal_value_radius: float = 0.15
+    # The near-term goal value (learn/goal_value.py), trained after the goal value on its
+    # frames, with its members and width: the probability of no failure within
+    # near_value_horizon frames (50: 2 s at 25 fps) from the same goal-frame positions, in
+    # units of near_value_scale (m), near_value_steps updates each; what holds a misaligned
+    # part back (GuidanceConfig.hold_back_value "near"). 0 steps: none.
+    near_value_steps: int = 3000
+    near_value_horizon: int = 50
+    near_value_scale: float = 0.01
     # The look-ahead model (learn/dynamics.py), for the "model" direction: where the
     # goal-frame positions will be dynamics_frames frames on, from where they are and
     # where the commanded tool motion would carry the held parts rigidly (the arms'
@@ -193,6 +201,9 @@ class LearnConfig:
         need(self.goal_value_hidden >= 1, "goal_value_hidden", ">= 1")
         need(self.goal_value_members >= 1, "goal_value_members", ">= 1")
         need(self.goal_value_radius > 0, "goal_value_radius", "> 0 m")
+        need(self.near_value_steps >= 0, "near_value_steps", ">= 0 (0: no near-term value)")
+        need(self.near_value_horizon >= 1, "near_value_horizon", ">= 1 frame")
+        need(self.near_value_scale > 0, "near_value_scale", "> 0 m")
         need(self.dynamics_steps >= 0, "dynamics_steps", ">= 0 (0: no look-ahead model)")
         for name in ("dynamics_frames", "dynamics_hidden", "dynamics_members"):
             need(getattr(self, name) >= 1, name, ">= 1")

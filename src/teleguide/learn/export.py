@@ -22,6 +22,7 @@ from teleguide.learn.config import PRIOR_STD_RANGE
 from teleguide.learn.risk import RISK_FILE, Risk
 
 GOAL_VALUE_FILE, GOAL_VALUE_META = "goal_value.safetensors", "goal_value.json"
+NEAR_VALUE_FILE, NEAR_VALUE_META = "near_value.safetensors", "near_value.json"
 DYNAMICS_FILE, DYNAMICS_META = "dynamics.safetensors", "dynamics.json"
 _T = TypeVar("_T")
 
@@ -163,7 +164,9 @@ def near_goal(x: np.ndarray, radius: float) -> np.ndarray:
 
 class GoalValue:
     """The goal value (:mod:`teleguide.learn.goal_value`): the success probability from
-    the goal-frame positions of raw observations (NumPy, batch first)."""
+    the goal-frame positions of raw observations (NumPy, batch first). The near-term
+    value, the probability of no failure within its horizon, is one too
+    (:meth:`load_near`)."""
 
     def __init__(
         self, weights: dict[str, np.ndarray], inputs: Sequence[int], radius: float = np.inf
@@ -197,6 +200,17 @@ class GoalValue:
             GOAL_VALUE_FILE,
             GOAL_VALUE_META,
             "a goal value",
+            lambda w, meta: cls(w, meta["inputs"], float(meta.get("radius_m", np.inf))),
+        )
+
+    @classmethod
+    def load_near(cls, directory: Path | str) -> GoalValue | None:
+        """The near-term goal value saved in a checkpoint directory, or None."""
+        return _load_beside(
+            Path(directory),
+            NEAR_VALUE_FILE,
+            NEAR_VALUE_META,
+            "a near-term goal value",
             lambda w, meta: cls(w, meta["inputs"], float(meta.get("radius_m", np.inf))),
         )
 
@@ -303,8 +317,10 @@ class NumpyModel:
         self.calibration = calibration
         self.warning = warning  # the failure warning fitted with it (risk.json)
         # The success value of the goal-frame positions (learn/goal_value.py), and the
-        # look-ahead model of them (learn/dynamics.py), where trained.
+        # look-ahead model of them (learn/dynamics.py), and the near-term value (no
+        # failure within its horizon) of the same positions, where trained.
         self.goal_value: GoalValue | None = None
+        self.near_value: GoalValue | None = None
         self.dynamics: GoalDynamics | None = None
         self.observation_keys = tuple(observation_keys)
         self.q_bound = float(q_bound)
@@ -369,6 +385,7 @@ class NumpyModel:
                 f"{weights_path}: not the tensors of a teleguide model ({error!r})"
             ) from None
         model.goal_value = GoalValue.load(directory)
+        model.near_value = GoalValue.load_near(directory)
         model.dynamics = GoalDynamics.load(directory)
         return model
 

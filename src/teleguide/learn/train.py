@@ -28,7 +28,12 @@ from teleguide.learn.calibration import calibrate
 from teleguide.learn.chunk import train_chunk
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.cql import CQL
-from teleguide.learn.goal_value import goal_inputs, train_goal_value
+from teleguide.learn.goal_value import (
+    goal_inputs,
+    no_failure_within,
+    train_goal_value,
+    train_near_value,
+)
 from teleguide.learn.networks import Model
 from teleguide.learn.risk import RISK_FILE
 from teleguide.strict_json import dumps
@@ -337,6 +342,9 @@ def _train(
             batch_size=config.batch_size,
             seed=config.seed,
         )
+    if config.near_value_steps and inputs:
+        safe = no_failure_within(run.dataset, run.train_t, config.near_value_horizon)
+        train_near_value(run.train_t, safe, inputs, run.out, config)
     return _finish(run, dataset_dir, config)
 
 

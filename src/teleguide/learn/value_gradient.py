@@ -44,6 +44,8 @@ from teleguide.robot.kinematics import ArmKinematics
 DIRECTION = "value_gradient"
 IDENTITY3, IDENTITY6 = np.eye(3), np.eye(6)
 ACROSS = np.array([1.0, 1.0, 0.0])  # keeps a world vector's horizontal part
+# Eight unit moves across a goal's axis, where holding back looks for a safer place.
+RING = np.stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)], axis=1)
 # Added to J J^T before it is inverted: 1e-6 (m or rad)^2 keeps J^+ within a part in 10^4 of
 # the exact pseudo-inverse away from singularities, and bounded at them.
 PSEUDOINVERSE_DAMPING = 1e-6
@@ -80,8 +82,21 @@ class ValueGradient:
         config: GuidanceConfig = GuidanceConfig(),
         kinematics: ArmKinematics | None = None,
         goal_value: GoalValue | None = None,
+        near_value: GoalValue | None = None,
     ) -> None:
         self.model, self.config, self.goal_value = model, config, goal_value
+        # The near-term value holds back where the guidance asks it to, and only then.
+        self._near = config.gradient_hold_back and config.hold_back_value == "near"
+        if self._near and (goal_value is None or near_value is None):
+            raise ConfigError(
+                "hold-back value 'near' needs the model's goal value and its near-term value "
+                "(goal_value.safetensors and near_value.safetensors, written by teleguide "
+                "train with --goal-value-steps > 0 and --near-value-steps > 0); this model "
+                f"has {'no goal value' if goal_value is None else 'no near-term value'}"
+            )
+        if self._near and list(near_value.inputs) != list(goal_value.inputs):  # type: ignore[union-attr]
+            raise ConfigError("the near-term value and the goal value read different inputs")
+        self.near_value = near_value if self._near else None
         keys = model.observation_keys
         if STATE not in keys or ENVIRONMENT not in keys:
             raise ConfigError(
@@ -128,7 +143,8 @@ class ValueGradient:
                     self._goal_relations.append((columns, part, goal, quat))
         # The axes along which each tool is displaced: across only (x, y) unless the
         # correction keeps the gradient's vertical part, or its upward part.
-        self._axes = 3 if config.gradient_vertical or config.gradient_hold_back else 2
+        holds_back_by_slope = config.gradient_hold_back and config.hold_back_value == "goal"
+        self._axes = 3 if config.gradient_vertical or holds_back_by_slope else 2
         self._bases = {s: np.asarray(bases[s], dtype=float) for s in SIDES}
         self._leader_gain = {s: np.asarray(leader_gains[s], dtype=float) for s in SIDES}
         self._slices = action_slices()
@@ -283,6 +299,32 @@ class ValueGradient:
         n = len(steps)
         return (values[:n] - values[n:]) / (2 * step), lift
 
+    def _held_back(self, s: np.ndarray, jacobians: Mapping[str, Pose]) -> np.ndarray:
+        """Each tool's vertical speed (m/s, world; ``len(SIDES)``, signed) that holds the
+        part it holds back over its goal: where a move across of ``hold_back_radius``
+        would make a failure in the next seconds less likely (the near-term value higher)
+        by more than the threshold, the part is misaligned where it matters, and going on
+        down is what to resist. A hand that holds the part rises, one that holds its goal
+        sinks, sharing the speed; never a push in."""
+        c, near = self.config, self.near_value
+        tools = {side: position for side, (position, _) in jacobians.items()}
+        rises = self._goal_steps(s, tools, axes=3)[2::3]  # (sides, inputs): a unit rise
+        lift = np.zeros(len(SIDES))
+        x = s[near.inputs]  # type: ignore[union-attr]
+        rows = [x[None]]
+        for columns, *_ in self._goal_relations:
+            lift += rises[:, columns[2]]
+            across = np.repeat(x[None], len(RING), axis=0)
+            across[:, columns[:2]] += c.hold_back_radius * RING
+            rows.append(across)
+        values = near.success_of_inputs(np.concatenate(rows))  # type: ignore[union-attr]
+        excess = float(values[1:].max() - values[0]) - c.hold_back_threshold
+        holding = np.abs(lift) > 0.5  # a hand that holds the part or its goal upright
+        if excess <= 0.0 or not holding.any():
+            return np.zeros(len(SIDES))
+        speed = c.gradient_cap * min(1.0, excess / c.hold_back_saturation)
+        return np.where(holding, np.sign(lift) * speed, 0.0) / int(holding.sum())
+
     def free_motion(self, s: np.ndarray, a: np.ndarray, seconds: float) -> np.ndarray:
         """How far the goal value's inputs would move in ``seconds`` if the parts each hand
         holds moved rigidly with its tool at the joint-velocity command ``a`` (action
@@ -321,6 +363,11 @@ class ValueGradient:
         jacobians = self._tools(s64)
         diff, lift = self._gradients(s64, a64, jacobians)
         gradients = {side: diff[3 * i : 3 * i + 3] for i, side in enumerate(SIDES)}
+        if self._near:
+            for i, rise in enumerate(self._held_back(s64, jacobians)):
+                if rise != 0.0:
+                    up = np.array([0.0, 0.0, rise])
+                    correction[self._slices[SIDES[i]]] += self._least(jacobians[SIDES[i]][1], up)
         for i, (side, grad) in enumerate(gradients.items()):
             # Holding back: the vertical part is kept where it raises the held part over
             # its goal (a hand holding the goal lowers it), never where it pushes in.

@@ -364,7 +364,8 @@ def with_direction(
     if config.direction == LOOKAHEAD:
         dynamics = model.dynamics if isinstance(model, NumpyModel) else None
         return Lookahead(model, names, bases, gains, config, kinematics, goal, dynamics)
-    return ValueGradient(model, names, bases, gains, config, kinematics, goal)
+    near = model.near_value if isinstance(model, NumpyModel) else None
+    return ValueGradient(model, names, bases, gains, config, kinematics, goal, near)
 
 
 def _session(
