@@ -127,6 +127,9 @@ def frames_table(args: Args, model: NumpyModel) -> None:
     )
     approach = approach_frames(args.task, layout, obs)
     x = obs[approach.rows].astype(np.float64)
+    if len(x) == 0:
+        print("\nNo held-out frames in the final approach.")
+        return
     held = approach.oracle[:, 2] > 0
     err = approach.goal - approach.part
     on_axis = (-err[:, 2] < 0.015) & (np.linalg.norm(err[:, :2], axis=1) < 0.002)

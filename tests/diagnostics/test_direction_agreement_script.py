@@ -24,11 +24,17 @@ def test_it_prints_every_direction_on_every_split(load_benchmark, tiny_model, ca
         "value_gradient (Q~)",
         "value_gradient (goal value)",
         "default (goal value, across only)",
+        "goal value across, near-term value holding back",
     )
     for label in labels:
         assert f"| {label} | held-out |" in out
         assert f"| {label} | fresh |" in out
         assert f"| {label} | shifted goal |" in out
+    # The directions that hold back, and where they do it beside the oracle.
+    assert (
+        "| goal value across, near-term value holding back | fresh | "
+        in out.split("Holding back")[1]
+    )
     written = json.loads(rows.read_text())  # the same rows, for the rescue plot
     assert {(r["direction"], r["split"]) for r in written} >= {(d, "fresh") for d in labels}
     assert all(set(r["3d"]) >= {"mean", "low", "high", "frames"} for r in written)
@@ -51,3 +57,16 @@ def test_a_shifted_goal_moves_the_cup_target_and_the_pegs_hole():
     y = names.index("socket.y")
     lifted = plain.frames["environment_state"][-1, y], moved.frames["environment_state"][-1, y]
     assert abs(lifted[1] - lifted[0] - 0.03) < 0.01
+
+
+def test_the_hold_back_tables_print(load_benchmark, tiny_model, capsys):
+    script = load_benchmark("hold_back_signals")
+    script.main(script.Args("peg_insert", tiny_model, settings=(0.02, 0.04, 0.005)))
+    out = capsys.readouterr().out
+    for title in ("Training frames 0-8 mm", "Where the goal value peaks", "5 mm move across"):
+        assert title in out
+    grid = [line for line in out.splitlines() if line.startswith("| -2 |")]
+    assert len(grid) == 1 and len(grid[0].split("|")) == 2 + 1 + 11  # eleven offsets
+    # Holding back is scored for the defaults and the one triple given, or no frames.
+    held = out.split("Holding back on")[-1]
+    assert "No held-out frames" in out or (held.count("\n| 0.0") == 2)
