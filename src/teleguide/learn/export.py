@@ -166,7 +166,7 @@ class GoalValue:
     """The goal value (:mod:`teleguide.learn.goal_value`): the success probability from
     the goal-frame positions of raw observations (NumPy, batch first). The near-term
     value, the probability of no failure within its horizon, is one too
-    (:meth:`load_near`)."""
+    (:meth:`load` with ``near``)."""
 
     def __init__(
         self, weights: dict[str, np.ndarray], inputs: Sequence[int], radius: float = np.inf
@@ -193,24 +193,14 @@ class GoalValue:
         self._head_b = np.array([w[f"{m}.4.bias"][0] for m in members])[:, None]
 
     @classmethod
-    def load(cls, directory: Path | str) -> GoalValue | None:
-        """The goal value saved in a checkpoint directory, or None where it has none."""
+    def load(cls, directory: Path | str, near: bool = False) -> GoalValue | None:
+        """The goal value saved in a checkpoint directory (``near``: the near-term one), or
+        None where it has none."""
+        files = (NEAR_VALUE_FILE, NEAR_VALUE_META) if near else (GOAL_VALUE_FILE, GOAL_VALUE_META)
         return _load_beside(
             Path(directory),
-            GOAL_VALUE_FILE,
-            GOAL_VALUE_META,
-            "a goal value",
-            lambda w, meta: cls(w, meta["inputs"], float(meta.get("radius_m", np.inf))),
-        )
-
-    @classmethod
-    def load_near(cls, directory: Path | str) -> GoalValue | None:
-        """The near-term goal value saved in a checkpoint directory, or None."""
-        return _load_beside(
-            Path(directory),
-            NEAR_VALUE_FILE,
-            NEAR_VALUE_META,
-            "a near-term goal value",
+            *files,
+            "a near-term goal value" if near else "a goal value",
             lambda w, meta: cls(w, meta["inputs"], float(meta.get("radius_m", np.inf))),
         )
 
@@ -385,7 +375,7 @@ class NumpyModel:
                 f"{weights_path}: not the tensors of a teleguide model ({error!r})"
             ) from None
         model.goal_value = GoalValue.load(directory)
-        model.near_value = GoalValue.load_near(directory)
+        model.near_value = GoalValue.load(directory, near=True)
         model.dynamics = GoalDynamics.load(directory)
         return model
 
