@@ -267,12 +267,17 @@ def test_hold_back_keeps_the_vertical_part_only_where_it_points_up(slope, hold_b
         assert np.linalg.norm(v) < 1e-9
 
 
-def _near_direction(near_value: str = "offset", present: bool = True) -> ValueGradient:
+def _near_direction(
+    near_value: str = "offset", present: bool = True, memory: float = 0.0
+) -> ValueGradient:
     """The default direction across, holding back by a near-term value that falls with
     the peg's offset from the hole (``"offset"``) or with its height alone (``"height"``)."""
     inputs = [N_STATE + NAMES.index(f"peg@socket.{a}") for a in "xyz"]
     config = replace(
-        GuidanceConfig(direction=DIRECTION), gradient_hold_back=True, hold_back_value="near"
+        GuidanceConfig(direction=DIRECTION),
+        gradient_hold_back=True,
+        hold_back_value="near",
+        hold_back_memory_s=memory,
     )
     goal = _offset_goal_value(inputs)
     near = _offset_goal_value(inputs) if near_value == "offset" else _height_goal_value(inputs, 3.0)
@@ -309,3 +314,17 @@ def test_the_near_term_value_holds_a_misaligned_part_back(near_value, offset, he
 def test_holding_back_by_the_near_term_value_needs_one():
     with pytest.raises(ConfigError, match=r"near_value\.safetensors"):
         _near_direction(present=False)
+
+
+def test_a_hold_back_with_memory_outlasts_the_tick_that_asked_for_it():
+    """Held back at a misaligned frame, then on the hole's axis: with memory the rise
+    decays by exp(-dt_pi / memory) a tick; without, it stops at once."""
+    j, sl = KIN.jacobian(XARM7_HOME)[:3], action_slices()
+    rises = {}
+    for memory in (0.0, 0.5):
+        direction = _near_direction(memory=memory)
+        ticks = [_state((0.03, -0.02)), _state((0.0, 0.0)), _state((0.0, 0.0))]
+        rises[memory] = [(j @ direction.correction(s, np.zeros(16))[sl["right"]])[2] for s in ticks]
+    cap, decay = GuidanceConfig().gradient_cap, np.exp(-GuidanceConfig().dt_pi / 0.5)
+    assert rises[0.0][0] == pytest.approx(cap / 2, rel=1e-3) and rises[0.0][1:] == [0.0, 0.0]
+    np.testing.assert_allclose(rises[0.5], np.array([1, decay, decay**2]) * cap / 2, rtol=1e-4)

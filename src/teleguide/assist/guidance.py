@@ -150,6 +150,11 @@ class GuidanceConfig:
     # beyond its 12 mm tolerance (cup) within 2 cm of the goal (its upward slope instead
     # points down on the rim, where extrapolation decides; docs/results/directions.md).
     hold_back_value: HoldBackValue = "goal"
+    # With "near": how long (s, time constant) a hold-back outlasts the frames that ask
+    # for it, as a peak that decays over policy ticks of dt_pi. The operator stops pressing
+    # and looks again only when held back steadily (its hand's give-up time), and the
+    # near-term value asks on some frames of a rim landing and not on others. 0: none.
+    hold_back_memory_s: float = 0.0
     hold_back_radius: float = 0.005
     hold_back_threshold: float = 0.04
     hold_back_saturation: float = 0.12
@@ -167,6 +172,10 @@ class GuidanceConfig:
         check_name("guidance direction", self.direction, DIRECTIONS)
         check_name("gradient value", self.gradient_value, GRADIENT_VALUES)
         check_name("hold-back value", self.hold_back_value, HOLD_BACK_VALUES)
+        if not (math.isfinite(self.hold_back_memory_s) and self.hold_back_memory_s >= 0):
+            raise ConfigError(
+                f"GuidanceConfig.hold_back_memory_s must be >= 0 s; got {self.hold_back_memory_s}"
+            )
         hold = (self.hold_back_radius, self.hold_back_threshold, self.hold_back_saturation)
         if not (all(math.isfinite(x) for x in hold) and min(hold) >= 0 and hold[0] * hold[2] > 0):
             raise ConfigError(

@@ -97,6 +97,10 @@ class ValueGradient:
         if self._near and list(near_value.inputs) != list(goal_value.inputs):  # type: ignore[union-attr]
             raise ConfigError("the near-term value and the goal value read different inputs")
         self.near_value = near_value if self._near else None
+        # The hold-back's remembered speed per side, and its decay per call (a policy tick).
+        self._hold = np.zeros(len(SIDES))
+        memory = config.hold_back_memory_s
+        self._hold_decay = math.exp(-config.dt_pi / memory) if memory > 0 else 0.0
         keys = model.observation_keys
         if STATE not in keys or ENVIRONMENT not in keys:
             raise ConfigError(
@@ -352,19 +356,25 @@ class ValueGradient:
         """At one raw observation ``s`` and command ``a``: the critic's score and the
         failure probability of ``(s, a)``, each tool's value gradient (value per metre,
         world frame; empty where the goal value does not cover ``s``), and the
-        joint-velocity correction."""
+        joint-velocity correction. With ``hold_back_memory_s`` > 0 a hold-back outlasts the
+        call that asked for it: calls are taken as consecutive policy ticks."""
         c = self.config
         s64, a64 = np.asarray(s, dtype=np.float64), np.asarray(a, dtype=np.float64)
         score, failure = self._score(s64, a64)
         correction = np.zeros(self.act_dim)
         goal = self.goal_value if c.gradient_value == "goal" else None
         if goal is not None and not goal.covers(s64[None])[0]:  # outside where it was fitted
+            self._hold[:] = 0.0
             return score, failure, {}, correction
         jacobians = self._tools(s64)
         diff, lift = self._gradients(s64, a64, jacobians)
         gradients = {side: diff[3 * i : 3 * i + 3] for i, side in enumerate(SIDES)}
         if self._near:
-            for i, rise in enumerate(self._held_back(s64, jacobians)):
+            asked = self._held_back(s64, jacobians)
+            # A peak that decays: the larger of what is asked now and what was held.
+            kept = self._hold * self._hold_decay
+            self._hold = np.where(np.abs(asked) >= np.abs(kept), asked, kept)
+            for i, rise in enumerate(self._hold):
                 if rise != 0.0:
                     up = np.array([0.0, 0.0, rise])
                     correction[self._slices[SIDES[i]]] += self._least(jacobians[SIDES[i]][1], up)
