@@ -153,7 +153,8 @@ class GuidanceConfig:
     # With "near": how long (s, time constant) a hold-back outlasts the frames that ask
     # for it, as a peak that decays over policy ticks of dt_pi. The operator stops pressing
     # and looks again only when held back steadily (its hand's give-up time), and the
-    # near-term value asks on some frames of a rim landing and not on others. 0: none.
+    # near-term value asks on some frames of a rim landing and not on others. 0: none (on
+    # validation operators 1 s jammed more pegs: it also holds on over aligned ones).
     hold_back_memory_s: float = 0.0
     hold_back_radius: float = 0.005
     hold_back_threshold: float = 0.04
