@@ -68,6 +68,10 @@ def run_pipeline(config: PipelineConfig, progress: bool = True) -> dict:
     else:
         with mp.get_context("spawn").Pool(min(config.workers, len(jobs))) as pool:
             trained = pool.map(_train_one, jobs)
+            # Let the workers exit on their own: terminated, they leave their semaphores
+            # for the resource tracker to complain about at shutdown.
+            pool.close()
+            pool.join()
     for path, metrics in trained:
         print(
             f"  {Path(path).name}: AUROC(1-Q~) {metrics['auroc_q']:.3f}, AUROC(aux) "
