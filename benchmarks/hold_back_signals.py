@@ -149,7 +149,15 @@ def frames_table(args: Args, model: NumpyModel) -> None:
             hold_back_radius=radius,
         )
         direction = with_direction(model, task, config)
-        up = np.array([np.abs(direction._held_back(s, direction._tools(s))).sum() for s in x])
+        still = np.zeros(direction.act_dim)  # the goal value's slope reads no command
+        up = np.array(
+            [
+                np.abs(
+                    direction._held_back(s, direction._gradients(s, still, direction._tools(s))[1])
+                ).sum()
+                for s in x
+            ]
+        )
         on = up > 1e-3
         axis = f"{on[on_axis].mean():.0%}" if on_axis.any() else "-"
         print(

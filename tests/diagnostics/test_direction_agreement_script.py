@@ -67,6 +67,8 @@ def test_the_hold_back_tables_print(load_benchmark, tiny_model, capsys):
         assert title in out
     grid = [line for line in out.splitlines() if line.startswith("| -2 |")]
     assert len(grid) == 1 and len(grid[0].split("|")) == 2 + 1 + 11  # eleven offsets
-    # Holding back is scored for the defaults and the one triple given, or no frames.
+    # Holding back is scored on the held-out approach frames (the tiny model's episodes
+    # reach the hole), for the defaults and the one triple given.
+    assert "No held-out frames" not in out
     held = out.split("Holding back on")[-1]
-    assert "No held-out frames" in out or (held.count("\n| 0.0") == 2)
+    assert held.count("\n| 0.04 | 0.12 | 5 |") == 1 and held.count("\n| 0.02 | 0.04 | 5 |") == 1

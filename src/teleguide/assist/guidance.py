@@ -70,7 +70,8 @@ Direction = Literal["actor", "chunk", "prior", "value_gradient", "model"]
 DIRECTIONS: tuple[Direction, ...] = get_args(Direction)
 GradientValue = Literal["q", "aux", "goal"]
 GRADIENT_VALUES: tuple[GradientValue, ...] = get_args(GradientValue)
-# Whose upward slope holds a part back: the goal value's, or the near-term value's.
+# What holds a part back: the goal value's upward slope, or the near-term value's gain
+# from a move across.
 HoldBackValue = Literal["goal", "near"]
 HOLD_BACK_VALUES: tuple[HoldBackValue, ...] = get_args(HoldBackValue)
 

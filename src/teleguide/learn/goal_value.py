@@ -25,16 +25,16 @@ The *near-term* goal value is the same networks fitted on the same frames to ano
 label, that no failure follows within ``H`` frames (``1 - y^(H)``, at
 ``LearnConfig.near_value_horizon``), its inputs in centimetres rather than standardised:
 where a peg is about to jam, what happens in the next seconds hangs on millimetres of
-offset, which the episode's outcome (an operator may still retry) blurs. Its upward slope
-says where a part should be held back (``GuidanceConfig.hold_back_value`` "near"); it is
-saved as ``near_value.safetensors``.
+offset, which the episode's outcome (an operator may still retry) blurs. What a move
+across would gain by it says where a part should be held back
+(``GuidanceConfig.hold_back_value`` "near"); it is saved as ``near_value.safetensors``.
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -44,9 +44,9 @@ from torch import nn
 from torch.nn import functional
 
 from teleguide.data.labels import failure_within
-from teleguide.data.reader import Dataset
+from teleguide.data.reader import Dataset, load_dataset
 from teleguide.data.schema import ENVIRONMENT, observation_size
-from teleguide.data.transitions import Transitions
+from teleguide.data.transitions import Transitions, build_transitions
 from teleguide.errors import DatasetError
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.export import (
@@ -98,16 +98,17 @@ def train_goal_value(
 
 
 def train_near_value(
+    dataset: Dataset,
     t: Transitions,
-    no_failure_soon: np.ndarray,
     inputs: Sequence[int],
     out: Path,
     config: LearnConfig,
 ) -> list[float]:
-    """Fit the near-term goal value on the same frames as the goal value: the probability
-    that no failure follows within ``config.near_value_horizon`` frames
-    (``no_failure_soon``, one per row of ``t``), with inputs in units of
+    """Fit the near-term goal value on the same frames as the goal value (``t``, built
+    from ``dataset``, whose labels give the failures): the probability that no failure
+    follows within ``config.near_value_horizon`` frames, with inputs in units of
     ``config.near_value_scale``; save it in ``out`` and return each member's last loss."""
+    no_failure_soon = no_failure_within(dataset, t, config.near_value_horizon)
     fit = _Fit(
         config.near_value_steps,
         config.goal_value_hidden,
@@ -215,11 +216,6 @@ def fit_near_value(model_dir: Path | str, config: LearnConfig | None = None) -> 
     """Fit the near-term goal value beside an existing checkpoint, on its own training
     episodes, as ``teleguide train`` would have (``config``: the checkpoint's own settings
     for its width and batches, with ``near_value_*`` from ``config`` where given)."""
-    from dataclasses import fields, replace
-
-    from teleguide.data.reader import load_dataset
-    from teleguide.data.transitions import build_transitions
-
     directory = Path(model_dir)
     saved = json.loads((directory / "config.json").read_text())
     known = {f.name for f in fields(LearnConfig)}
@@ -234,5 +230,4 @@ def fit_near_value(model_dir: Path | str, config: LearnConfig | None = None) -> 
     inputs = goal_inputs(keys, environment)
     if not inputs:
         raise DatasetError(f"{dataset.root}: its object features have no goal frames")
-    safe = no_failure_within(dataset, t, own.near_value_horizon)
-    return train_near_value(t, safe, inputs, directory, own)
+    return train_near_value(dataset, t, inputs, directory, own)

@@ -28,12 +28,7 @@ from teleguide.learn.calibration import calibrate
 from teleguide.learn.chunk import train_chunk
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.cql import CQL
-from teleguide.learn.goal_value import (
-    goal_inputs,
-    no_failure_within,
-    train_goal_value,
-    train_near_value,
-)
+from teleguide.learn.goal_value import goal_inputs, train_goal_value, train_near_value
 from teleguide.learn.networks import Model
 from teleguide.learn.risk import RISK_FILE
 from teleguide.strict_json import dumps
@@ -343,8 +338,7 @@ def _train(
             seed=config.seed,
         )
     if config.near_value_steps and inputs:
-        safe = no_failure_within(run.dataset, run.train_t, config.near_value_horizon)
-        train_near_value(run.train_t, safe, inputs, run.out, config)
+        train_near_value(run.dataset, run.train_t, inputs, run.out, config)
     return _finish(run, dataset_dir, config)
 
 

@@ -266,7 +266,8 @@ class ValueGradient:
         one observation ``s``: central differences over ``+-gradient_step`` along the
         consistent steps of each tool, in one batched pass; and how far a unit upward step
         of each tool raises the parts it holds over their goals (``len(SIDES)``; negative
-        for a hand that holds the goal, 0 where the vertical is not displaced). The goal
+        for a hand that holds the goal, 0 where the vertical is neither displaced nor held
+        back by the near-term value). The goal
         value reads the displaced parts alone (its exact slope, tried at ``a1956aa``,
         agreed less with the oracle and completed fewer validation trials than these 5 mm
         differences, which smooth the fitted value's small wiggles), along x and y only
@@ -278,7 +279,13 @@ class ValueGradient:
         lift = np.zeros(len(SIDES))
         if goal is not None:
             tools = {side: position for side, (position, _) in jacobians.items()}
-            steps = self._goal_steps(s, tools)
+            if self._near and self._axes == 2:  # the rise too, for the hold-back's lift
+                rises = self._goal_steps(s, tools, axes=3)
+                for columns, *_ in self._goal_relations:
+                    lift += rises[2::3, columns[2]]
+                steps = np.delete(rises, np.s_[2::3], axis=0)  # the same rows as axes=2's
+            else:
+                steps = self._goal_steps(s, tools)
             h = step * steps
             x = s[goal.inputs]
             values = goal.success_of_inputs(np.concatenate([x + h, x - h]))
@@ -303,21 +310,18 @@ class ValueGradient:
         n = len(steps)
         return (values[:n] - values[n:]) / (2 * step), lift
 
-    def _held_back(self, s: np.ndarray, jacobians: Mapping[str, Pose]) -> np.ndarray:
+    def _held_back(self, s: np.ndarray, lift: np.ndarray) -> np.ndarray:
         """Each tool's vertical speed (m/s, world; ``len(SIDES)``, signed) that holds the
         part it holds back over its goal: where a move across of ``hold_back_radius``
         would make a failure in the next seconds less likely (the near-term value higher)
         by more than the threshold, the part is misaligned where it matters, and going on
-        down is what to resist. A hand that holds the part rises, one that holds its goal
-        sinks, sharing the speed; never a push in."""
+        down is what to resist. ``lift`` is how far each tool's unit rise raises its held
+        parts over their goals (:meth:`_gradients`): a hand that holds the part rises, one
+        that holds its goal sinks, sharing the speed; never a push in."""
         c, near = self.config, self.near_value
-        tools = {side: position for side, (position, _) in jacobians.items()}
-        rises = self._goal_steps(s, tools, axes=3)[2::3]  # (sides, inputs): a unit rise
-        lift = np.zeros(len(SIDES))
         x = s[near.inputs]  # type: ignore[union-attr]
         rows = [x[None]]
         for columns, *_ in self._goal_relations:
-            lift += rises[:, columns[2]]
             across = np.repeat(x[None], len(RING), axis=0)
             across[:, columns[:2]] += c.hold_back_radius * RING
             rows.append(across)
@@ -370,7 +374,7 @@ class ValueGradient:
         diff, lift = self._gradients(s64, a64, jacobians)
         gradients = {side: diff[3 * i : 3 * i + 3] for i, side in enumerate(SIDES)}
         if self._near:
-            asked = self._held_back(s64, jacobians)
+            asked = self._held_back(s64, lift)
             # A peak that decays: the larger of what is asked now and what was held.
             kept = self._hold * self._hold_decay
             self._hold = np.where(np.abs(asked) >= np.abs(kept), asked, kept)
