@@ -40,7 +40,7 @@ from teleguide.data.schema import (
 from teleguide.learn import checkpoint
 from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import LearnConfig
-from teleguide.learn.export import GoalDynamics, GoalValue, NumpyModel
+from teleguide.learn.export import GoalDynamics, GoalValue, NumpyModel, TakeoverMotion
 from teleguide.learn.goal_value import goal_inputs
 from teleguide.learn.networks import Model
 from teleguide.sim.rollout import with_direction
@@ -80,7 +80,7 @@ def _guidance(
         )
         bundle = NumpyModel.load(tmp)
     assisting: AssistModel = bundle
-    if direction not in ("value_gradient", "model"):
+    if direction not in ("value_gradient", "model", "intervention"):
         guidance_config = GuidanceConfig(direction=direction)  # type: ignore[arg-type]
     else:  # on the peg task's object features, with a goal value where gradient says so
         guidance_config = GuidanceConfig(
@@ -92,6 +92,7 @@ def _guidance(
             inputs = goal_inputs(config.observation_keys, names)
             bundle.goal_value = _goal_value(inputs, config.goal_value_members)
             bundle.dynamics = _dynamics(inputs, config.dynamics_members)
+            bundle.takeover = _takeover(inputs, config.goal_value_members)
         assisting = with_direction(bundle, get_task(GRADIENT_TASK), guidance_config)
     guidance = Guidance(
         assisting, guidance_config, action_slices(), {s: np.ones(N_JOINTS) for s in SIDES}
@@ -129,6 +130,20 @@ def _dynamics(inputs: list[int], members: int, hidden: int = 64) -> GoalDynamics
             w[f"net{m}.{i}.weight"] = rng.normal(size=(n_out, n_in)) / np.sqrt(n_in)
             w[f"net{m}.{i}.bias"] = np.zeros(n_out)
     return GoalDynamics(w, inputs, 3, 0.12)
+
+
+def _takeover(inputs: list[int], members: int, hidden: int = 64) -> TakeoverMotion:
+    """A takeover model of the default size with random weights."""
+    rng = np.random.default_rng(3)
+    n = len(inputs)
+    w = {"x_mean": np.zeros(n), "x_std": np.full(n, 0.01), "velocity_std": np.full(n, 0.01)}
+    for m in range(members):
+        for i, (n_in, n_out) in zip(
+            (0, 2, 4), ((n, hidden), (hidden, hidden), (hidden, n)), strict=True
+        ):
+            w[f"net{m}.{i}.weight"] = rng.normal(size=(n_out, n_in)) / np.sqrt(n_in)
+            w[f"net{m}.{i}.bias"] = np.zeros(n_out)
+    return TakeoverMotion(w, inputs)
 
 
 def _time(calls: int, *ticks) -> list[np.ndarray]:
@@ -187,6 +202,8 @@ def main(calls: int = 10_000) -> None:
         "value_gradient_q": (LearnConfig(chunk_frames=0), "value_gradient", "q", gradient_dim),
         # The look-ahead: 13 candidates through the look-ahead model and the goal value.
         "model": (LearnConfig(chunk_frames=0), "model", "goal", gradient_dim),
+        # The takeover model's velocity against the operator's, mapped to the tools.
+        "intervention": (LearnConfig(chunk_frames=0), "intervention", "goal", gradient_dim),
     }
     for name, (config, direction, gradient, env_dim) in sizes.items():
         guidance, weight_bytes = _guidance(config, env_dim, direction, gradient or "goal")
@@ -231,6 +248,7 @@ def main(calls: int = 10_000) -> None:
     print(f"policy tick p99, the station's (the prior's mean): {p99['prior']:.1f} us")
     print(f"policy tick p99, value_gradient of Q~: {p99['value_gradient_q']:.1f} us")
     print(f"policy tick p99, the model direction (look-ahead): {p99['model']:.1f} us")
+    print(f"policy tick p99, the intervention direction: {p99['intervention']:.1f} us")
     print("goals: policy tick p99 <= 150 us, servo tick p99 <= 15 us")
     print(f"policy tick p99 us: {p99['default']:.1f}")
     print(f"servo tick p99 us: {np.percentile(servo * 1e6, 99):.1f}")

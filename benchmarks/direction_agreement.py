@@ -108,6 +108,11 @@ def _directions(model: NumpyModel) -> list[tuple[str, str, GuidanceConfig]]:
     if model.goal_value is not None and model.dynamics is not None:
         lookahead = GuidanceConfig(direction="model")
         out.append(("model (look-ahead, goal value)", "model", lookahead))
+    if model.goal_value is not None and model.takeover is not None:
+        taken = GuidanceConfig(direction="intervention")
+        out.append(("intervention (the expert's takeovers)", "intervention", taken))
+        across = replace(taken, takeover_vertical=False)
+        out.append(("intervention, across only", "intervention", across))
     return out
 
 

@@ -319,12 +319,14 @@ def collect(config: Annotated[CollectConfig, Whole]) -> None:
     """Collect episodes with simulated operators into a LeRobot v3 dataset at ``out``
     (resumed when it exists), and write its summary.json. ``explore_std`` (Nm) adds a
     random exploration torque on the leaders, low-passed at ``explore_hz``, which the
-    operator feels and corrects."""
+    operator feels and corrects. ``--intervene expert`` has an expert watch each episode
+    and take the leaders over where a careful step goes wrong (HG-DAgger); the frames
+    record ``intervention``."""
     from teleguide.sim.collect import collect as run
 
     summary = run(config)
-    keys = ("episodes", "successes", "failures", "causes", "by_skill")
-    print(dumps({k: summary[k] for k in keys}, indent=2))
+    keys = ("episodes", "successes", "failures", "causes", "by_skill", "takeovers")
+    print(dumps({k: summary[k] for k in keys if k in summary}, indent=2))
 
 
 def inspect(
@@ -389,11 +391,23 @@ def train(
     """Train the critic and actor on a dataset; writes the checkpoint, losses.csv,
     metrics.json and scores.png to ``out`` (resumes from ``out/train_state``); with
     ``--dynamics-steps`` > 0, then the look-ahead model of the ``model`` direction
-    (``dynamics.safetensors``, on the simulated platform's geometry)."""
+    (``dynamics.safetensors``, on the simulated platform's geometry); on a dataset that
+    records interventions (``collect --intervene``) and ``--takeover-steps`` > 0, the
+    takeover model of the ``intervention`` direction (``takeover.safetensors``)."""
+    from teleguide.data.reader import load_dataset
+    from teleguide.data.schema import INTERVENTION
     from teleguide.learn.train import train as run
 
     metrics = run(dataset, out, config, labels=labels)
     print(dumps({k: metrics[k] for k in SUMMARY_KEYS}, indent=2))
+    if config.takeover_steps > 0 and INTERVENTION in load_dataset(dataset, labels).features:
+        from teleguide.sim.lookahead import fit_takeover
+
+        taken = fit_takeover(out, config)
+        print(
+            f"takeover model: {taken['examples']} frames near a goal, "
+            f"{taken['takeover_examples']} of them the expert's ({taken['weighting']})"
+        )
     if config.dynamics_steps > 0:
         from teleguide.sim.lookahead import fit_lookahead
 

@@ -66,7 +66,7 @@ Law = Literal["attractor", "correction", "anisotropic"]
 LAWS: tuple[Law, ...] = get_args(Law)
 RiskSource = Literal["q", "warning", "max", "none"]
 RISK_SOURCES: tuple[RiskSource, ...] = get_args(RiskSource)
-Direction = Literal["actor", "chunk", "prior", "value_gradient", "model"]
+Direction = Literal["actor", "chunk", "prior", "value_gradient", "model", "intervention"]
 DIRECTIONS: tuple[Direction, ...] = get_args(Direction)
 GradientValue = Literal["q", "aux", "goal"]
 GRADIENT_VALUES: tuple[GradientValue, ...] = get_args(GradientValue)
@@ -167,6 +167,11 @@ class GuidanceConfig:
     # exp(score / lookahead_temperature) (success probability).
     lookahead_temperature: float = 0.01
     lookahead_pessimism: float = 10.0
+    # The "intervention" direction (teleguide.learn.takeover): toward the command of the
+    # expert who took the leaders over in an intervention collection (the takeover model,
+    # LearnConfig.takeover_steps), each tool's offset capped at gradient_cap; False keeps
+    # its part across only.
+    takeover_vertical: bool = True
 
     def __post_init__(self) -> None:
         check_name("guidance law", self.law, LAWS)
@@ -286,8 +291,8 @@ class Guidance:
             raise ConfigError(
                 f"guidance direction {config.direction!r}: the model has "
                 f"{', '.join(model.directions)} (chunk and prior: train with --chunk-frames, "
-                "which resumes a finished checkpoint; value_gradient and model: a session "
-                "with object poses adds them; or set --guidance.direction actor)"
+                "which resumes a finished checkpoint; value_gradient, model and intervention: "
+                "a session with object poses adds them; or set --guidance.direction actor)"
             )
         reads_warning = config.risk in ("warning", "max")
         self.warning = model.warning if model is not None and reads_warning else None

@@ -25,6 +25,7 @@ from teleguide.data.schema import (
     DONE,
     ENVIRONMENT,
     IMAGES,
+    INTERVENTION,
     LEADER_TORQUE,
     REWARD,
     STATE,
@@ -89,6 +90,9 @@ def frame_columns(streams: Mapping[str, np.ndarray], success: bool) -> dict[str,
         for k, v in f.items()
         if k.startswith("images.")
     }
+    intervention = (
+        {INTERVENTION: np.asarray(f[INTERVENTION], dtype=bool)} if INTERVENTION in f else {}
+    )
     done = np.zeros(n, dtype=bool)
     done[-1] = True
     return {
@@ -102,5 +106,6 @@ def frame_columns(streams: Mapping[str, np.ndarray], success: bool) -> dict[str,
         SUCCESS: done & success,
         "timestamp": np.asarray(f["timestamp"], dtype=np.float32),
         **assist,
+        **intervention,
         **images,
     }

@@ -13,6 +13,8 @@ Per frame (the policy rate):
 - ``next.reward`` (+1 / -1 broadcast by outcome), ``next.done``, ``next.success``;
 - ``observation.images.<camera>``: where a collection renders cameras, each one's
   frames as a LeRobot ``video`` feature (mp4 files, :mod:`teleguide.data.video`);
+- ``intervention``: where a watching expert may take over (``collect --intervene``),
+  whether it held the leaders at that frame, so that the command is its;
 - LeRobot's ``timestamp``, ``frame_index``, ``episode_index``, ``index``, ``task_index``.
 
 Per episode (columns of ``meta/episodes``): outcome, cause, failure frame (-1 for
@@ -38,6 +40,8 @@ CONTACT_LOAD = "observation.contact_load"
 ACTION = "action"
 REWARD, DONE, SUCCESS = "next.reward", "next.done", "next.success"
 IMAGES = "observation.images"  # prefix of the video features, one per camera
+# Whether a watching expert, not the operator, held the leaders (an intervention).
+INTERVENTION = "intervention"
 INDEX_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 
 
@@ -78,12 +82,14 @@ def features(
     environment_names: list[str] | None,
     assisted: bool = False,
     videos: dict[str, dict] | None = None,
+    intervention: bool = False,
 ) -> dict[str, dict]:
     """LeRobot ``features`` of a teleguide dataset with these object feature names
     (None: no ``observation.environment_state`` feature at all, as on the real station,
     which knows no object poses); ``assisted`` adds what the assistance did at each
     frame (``assist.*``); ``videos`` adds video features (``observation.images.<camera>``
-    -> :func:`teleguide.data.video.video_feature`)."""
+    -> :func:`teleguide.data.video.video_feature`); ``intervention`` adds whether a
+    watching expert held the leaders at each frame (``intervention``)."""
 
     def vector(names: list[str], dtype: str = "float32") -> dict:
         return {"dtype": dtype, "shape": [len(names)], "names": names}
@@ -114,6 +120,7 @@ def features(
         "timestamp": {"dtype": "float32", **scalar},
         **{k: {"dtype": "int64", **scalar} for k in INDEX_FEATURES[1:]},
         **extra,
+        **({INTERVENTION: {"dtype": "bool", **scalar}} if intervention else {}),
         **(videos or {}),
     }
 

@@ -105,6 +105,15 @@ class LearnConfig:
     dynamics_frames: int = 3
     dynamics_hidden: int = 64
     dynamics_members: int = 5
+    # The takeover model (learn/intervention.py), for the "intervention" direction: the
+    # velocity of the goal-frame positions under the command of the expert who took the
+    # leaders over, fitted on a dataset that records interventions (collect --intervene),
+    # after the checkpoint is written, with the goal value's members and width,
+    # takeover_steps updates each, its frames weighted by takeover_weighting: "iwr" (the
+    # takeover frames weigh as much as all the others together) or "hg_dagger" (the
+    # takeover frames alone). A dataset without interventions, or 0 steps: none.
+    takeover_steps: int = 3000
+    takeover_weighting: Literal["iwr", "hg_dagger"] = "iwr"
     # Calibration: Q_min, Q_max at robust quantiles of Q(s, a_data) over the training
     # set; tau at a low quantile of the normalised score over successful trajectories.
     q_low_quantile: float = 0.02
@@ -207,6 +216,12 @@ class LearnConfig:
         need(self.dynamics_steps >= 0, "dynamics_steps", ">= 0 (0: no look-ahead model)")
         for name in ("dynamics_frames", "dynamics_hidden", "dynamics_members"):
             need(getattr(self, name) >= 1, name, ">= 1")
+        need(self.takeover_steps >= 0, "takeover_steps", ">= 0 (0: no takeover model)")
+        need(
+            self.takeover_weighting in ("iwr", "hg_dagger"),
+            "takeover_weighting",
+            "iwr or hg_dagger",
+        )
 
     @property
     def q_bound(self) -> float:

@@ -24,6 +24,7 @@ from teleguide.learn.risk import RISK_FILE, Risk
 GOAL_VALUE_FILE, GOAL_VALUE_META = "goal_value.safetensors", "goal_value.json"
 NEAR_VALUE_FILE, NEAR_VALUE_META = "near_value.safetensors", "near_value.json"
 DYNAMICS_FILE, DYNAMICS_META = "dynamics.safetensors", "dynamics.json"
+TAKEOVER_FILE, TAKEOVER_META = "takeover.safetensors", "takeover.json"
 _T = TypeVar("_T")
 
 # What a checkpoint that does not record its observation read (before it was recorded).
@@ -282,6 +283,52 @@ class GoalDynamics:
         return delta + mean, spread
 
 
+class TakeoverMotion:
+    """The takeover model (:mod:`teleguide.learn.intervention`): how fast the goal value's
+    inputs would move (m/s) under the command of the expert who takes over, as a function
+    of where they are (NumPy, batch first)."""
+
+    def __init__(self, weights: dict[str, np.ndarray], inputs: Sequence[int]) -> None:
+        w = {k: np.asarray(v, dtype=np.float64) for k, v in weights.items()}
+        self.inputs = np.asarray(inputs, dtype=np.intp)
+        members = sorted({k.split(".")[0] for k in w if k.startswith("net")})
+        n = len(self.inputs)
+        if not members or w[f"{members[0]}.0.weight"].shape[1] != n:
+            raise CheckpointError(
+                f"takeover model reads {n} inputs; its {len(members)} networks' first "
+                "layers take another number"
+            )
+        self._members = len(members)
+        self._x_mean, self._x_std, self._v_std = w["x_mean"], w["x_std"], w["velocity_std"]
+        self._first = np.concatenate([w[f"{m}.0.weight"].T for m in members], axis=1)
+        self._first_b = np.concatenate([w[f"{m}.0.bias"] for m in members])
+        self._second = np.stack([w[f"{m}.2.weight"].T for m in members])
+        self._second_b = np.stack([w[f"{m}.2.bias"][None] for m in members])
+        self._out = np.stack([w[f"{m}.4.weight"].T for m in members])  # (members, hidden, n)
+        self._out_b = np.stack([w[f"{m}.4.bias"][None] for m in members])
+
+    @classmethod
+    def load(cls, directory: Path | str) -> TakeoverMotion | None:
+        """The takeover model saved in a checkpoint directory, or None where it has none."""
+        return _load_beside(
+            Path(directory),
+            TAKEOVER_FILE,
+            TAKEOVER_META,
+            "a takeover model",
+            lambda w, meta: cls(w, meta["inputs"]),
+        )
+
+    def velocity(self, x: np.ndarray) -> np.ndarray:
+        """The members' mean velocity of the inputs (B, inputs; m/s) at raw inputs ``x``
+        (B, inputs: the observations' entries at :attr:`inputs`)."""
+        z = (np.asarray(x, dtype=np.float64) - self._x_mean) / self._x_std
+        z1 = z @ self._first + self._first_b
+        h = (z1 * _sigmoid(z1)).reshape(len(z), self._members, -1).transpose(1, 0, 2)
+        z2 = np.matmul(h, self._second) + self._second_b
+        out = np.matmul(z2 * _sigmoid(z2), self._out) + self._out_b  # (members, B, n)
+        return out.mean(axis=0) * self._v_std
+
+
 def _sigmoid(z: np.ndarray) -> np.ndarray:
     """The logistic function by tanh, which cannot overflow: ``0.5 + 0.5 tanh(z / 2)``,
     in one new array."""
@@ -312,6 +359,8 @@ class NumpyModel:
         self.goal_value: GoalValue | None = None
         self.near_value: GoalValue | None = None
         self.dynamics: GoalDynamics | None = None
+        # What the expert who took over commanded (learn/intervention.py), where fitted.
+        self.takeover: TakeoverMotion | None = None
         self.observation_keys = tuple(observation_keys)
         self.q_bound = float(q_bound)
         obs_mean, obs_std = w["norm.obs_mean"], w["norm.obs_std"]
@@ -377,6 +426,7 @@ class NumpyModel:
         model.goal_value = GoalValue.load(directory)
         model.near_value = GoalValue.load(directory, near=True)
         model.dynamics = GoalDynamics.load(directory)
+        model.takeover = TakeoverMotion.load(directory)
         return model
 
     def _inputs(self, s: np.ndarray, a: np.ndarray) -> np.ndarray:

@@ -38,6 +38,7 @@ from teleguide.data.writer import DatasetWriter
 from teleguide.errors import ConfigError, DatasetError, check_name
 from teleguide.sim.cameras import CameraConfig, gl_backend, time_rendering
 from teleguide.sim.episode import Episode, episode_frames, episode_record
+from teleguide.sim.intervention import InterventionConfig
 from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import run_episode
@@ -78,11 +79,23 @@ class CollectConfig:
     # A rerun recording (.rrd) of the episodes this run collects, each under
     # ``episode_<K>`` (the viz extra); None records nothing.
     record: Path | None = None
+    # A second person who watches and takes the leaders over when a careful step goes
+    # wrong (teleguide.sim.intervention; "expert"), as in HG-DAgger; the frames record
+    # ``intervention``. None: the operators alone.
+    intervene: str | None = None
+    takeover_error: float = 0.003  # m, the offset it sees that makes it take over
 
     @property
     def exploration(self) -> ExplorationConfig:
         """The exploration torque this collection adds."""
         return ExplorationConfig(std=self.explore_std, cutoff_hz=self.explore_hz)
+
+    @property
+    def intervention(self) -> InterventionConfig | None:
+        """Who watches the episodes and takes over (None: no one)."""
+        if self.intervene is None:
+            return None
+        return InterventionConfig(watcher=self.intervene, takeover_error=self.takeover_error)
 
     @property
     def camera_config(self) -> CameraConfig:
@@ -103,15 +116,28 @@ class CollectConfig:
             raise ConfigError(f"method {self.method} needs --model (a checkpoint folder)")
         if self.explore_std > 0 and not spec.has_leader:
             raise ConfigError(f"method {self.method} has no leader arm to add exploration to")
-        _ = self.exploration, self.camera_config  # building them checks their values
+        if self.intervene is not None and not spec.has_leader:
+            raise ConfigError(f"method {self.method} has no leaders for a watcher to take over")
+        # Building them checks their values.
+        _ = self.exploration, self.camera_config, self.intervention
         if not (math.isfinite(self.cue_yield) and self.cue_yield >= 0):
             raise ConfigError(f"cue_yield must be finite and >= 0 (1/s); got {self.cue_yield}")
 
 
 def _run(
-    args: tuple[str, str, str, int, Path | None, ExplorationConfig, float, CameraConfig],
+    args: tuple[
+        str,
+        str,
+        str,
+        int,
+        Path | None,
+        ExplorationConfig,
+        float,
+        CameraConfig,
+        InterventionConfig | None,
+    ],
 ) -> tuple[dict[str, np.ndarray], dict]:
-    task, method, operators, seed, model, exploration, cue_yield, cameras = args
+    task, method, operators, seed, model, exploration, cue_yield, cameras, intervention = args
     episode: Episode = run_episode(
         task,
         method,
@@ -121,6 +147,7 @@ def _run(
         exploration=exploration,
         cue_yield=cue_yield,
         cameras=cameras,
+        intervention=intervention,
     )
     return episode_frames(episode), episode_record(episode, operators)
 
@@ -149,11 +176,18 @@ def summarize(summaries: list[dict]) -> dict:
         [(s["outcome"] == "success", s["cause"], s["skill"]) for s in summaries]
     )
     durations = [s["duration_s"] for s in summaries]
-    return {
+    out = {
         "episodes": len(summaries),
         **counts,
         "simulated_seconds": float(np.sum(durations)) if durations else 0.0,
     }
+    watched = [int(s["takeovers"]) for s in summaries if s.get("takeovers") is not None]
+    if watched:  # a collection with a watcher: how often it took over
+        out["takeovers"] = {
+            "total": sum(watched),
+            "episodes_with_any": sum(n > 0 for n in watched),
+        }
+    return out
 
 
 def _check_made_by(out: Path, episodes: list[dict], made_by: dict[str, object]) -> None:
@@ -205,14 +239,23 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     cameras = config.camera_config
     if cameras.cameras:  # recorded only with cameras: a dataset without keeps its columns
         made_by["shadows"] = cameras.shadows
+    intervention = config.intervention
+    if intervention is not None:  # likewise: only a collection with a watcher records it
+        made_by["intervene"] = intervention.watcher
+        made_by["takeover_error"] = intervention.takeover_error
     videos = _video_features(task, cameras, fps, progress)
-    dataset_features = features(task.feature_names(), assisted=assisted, videos=videos)
+    dataset_features = features(
+        task.feature_names(),
+        assisted=assisted,
+        videos=videos,
+        intervention=intervention is not None,
+    )
     writer = DatasetWriter(out, fps, dataset_features)
     # Episodes record their exploration themselves; a folder keeps one setting.
     _check_made_by(out, writer.episodes, {**made_by, **config.exploration.record()})
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
     jobs = [
-        (*key, config.model, config.exploration, config.cue_yield, cameras)
+        (*key, config.model, config.exploration, config.cue_yield, cameras, intervention)
         for i in range(config.episodes)
         if (key := (config.task, config.method, config.operators, config.seed + i)) not in done
     ]

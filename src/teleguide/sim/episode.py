@@ -35,6 +35,9 @@ class Episode:
     exploration: ExplorationConfig = ExplorationConfig()  # torque on the leaders, if any
     # Tries at the task: 1, plus one for each recoverable miss the operator undid.
     attempts: int = 1
+    # Times a watching expert took the leaders over (teleguide.sim.intervention); None
+    # where no one watched.
+    takeovers: int | None = None
 
     @property
     def event_frame(self) -> int | None:
@@ -57,6 +60,7 @@ class Episode:
             "event_time_s": self.outcome.event_time,
             "event_frame": self.event_frame,
             "attempts": self.attempts,
+            **({} if self.takeovers is None else {"takeovers": self.takeovers}),
             "detail": self.outcome.detail,
             "operator": asdict(self.operator),
             **self.exploration.record(),
@@ -84,6 +88,7 @@ def episode_record(episode: Episode, operators: str) -> dict:
         "operators": operators,
         "seed": int(episode.seed),
         "attempts": int(episode.attempts),
+        **({} if episode.takeovers is None else {"takeovers": int(episode.takeovers)}),
         "detail": episode.outcome.detail,
         "operator": json.dumps(asdict(episode.operator), sort_keys=True),
         **{k: float(v) for k, v in episode.exploration.record().items()},

@@ -227,6 +227,10 @@ class HandImpedance:
         np.negative(self.B, out=self.law[:, :, N_JOINTS:])
         self._refreshed = True
 
+    def refresh_next(self) -> None:
+        """Make the next :meth:`update` refresh (the pose may have changed a lot since)."""
+        self._calls = 0
+
     def update(self) -> bool:
         """Refresh on the first call and every ``period`` calls after it; whether this
         call did (``K``, ``B`` and ``law`` are then new)."""
@@ -315,6 +319,18 @@ class Hands:
         self._held[:] = q_l
         self._torque[:] = 0.0
         self.started = True
+
+    def take_hold(self, q_l: np.ndarray) -> None:
+        """Take hold of the leaders afresh, after another person's hands held them: the
+        plans start again from here, relaxed, and the impedance is recomputed at the next
+        tick."""
+        self.start(q_l)
+        self._planned = False
+        self._felt[:] = 0.0
+        self._effort[:] = 0.0
+        self.stiffening.gain[:] = 1.0
+        if self.impedance is not None:
+            self.impedance.refresh_next()
 
     def intention(self, t: float) -> np.ndarray:
         """The intended leader angles at ``t``, one row per arm: each arm's plan at

@@ -261,6 +261,7 @@ class ArmOperator:
         self._resume = 0
         self._blocked = 0.0  # s the hand has been stopped by resistance
         self._turn = np.zeros(3)
+        self._resume_at: int | None = None  # a step to take up afresh at the next look
 
     def _draw_bias(self) -> np.ndarray:
         """A misjudgement of where things are, per axis (one per look afresh)."""
@@ -283,6 +284,11 @@ class ArmOperator:
             meant = self.kin.fk(self.S.to_follower(self.q_int))[0] + self.base_pos + self.bias
             error = seen[self._tcp] - meant
         self._seen.append((t, seen, error))
+
+    def perceived(self, t: float) -> dict[str, np.ndarray] | None:
+        """What the hand acts on at ``t``: the look ``reaction_delay`` old (None before
+        the first has arrived)."""
+        return self._perceived(t)
 
     def _perceived(self, t: float) -> dict[str, np.ndarray] | None:
         while len(self._seen) > 1 and self._seen[1][0] <= t - self.p.reaction_delay:
@@ -342,6 +348,11 @@ class ArmOperator:
     def waypoint(self) -> Waypoint:
         """The waypoint the hand is on: the script's, or a back-off after a miss."""
         return self._detour if self._detour is not None else self.script[self.index]
+
+    @property
+    def backing_off(self) -> bool:
+        """Whether the hand is backing off after a miss, to try the step again."""
+        return self._detour is not None
 
     @property
     def expects_contact(self) -> bool:
@@ -414,7 +425,10 @@ class ArmOperator:
             self._adopt(held, dt)
         self._t_last = t
         seen = self._perceived(t)
-        if seen is not None and not self.done:
+        if seen is not None and self._resume_at is not None:
+            self.index, self._resume_at = self._resume_at, None
+            self._begin(t, self.script[self.index], seen)
+        elif seen is not None and not self.done:
             if self.index < 0:
                 self._start_segment(t, seen)
             else:
@@ -482,3 +496,15 @@ class ArmOperator:
     def start(self, q_l: np.ndarray) -> None:
         """Take hold of the leader (or controller) where it is."""
         self.q_int = np.array(q_l, dtype=float)
+
+    def take_up(self, t: float, q_l: np.ndarray, index: int, retries: int, grip: float) -> None:
+        """Take the leader over where it is, at step ``index`` of the script, after
+        ``retries`` misses so far, squeezing the trigger by ``grip`` as it is (another
+        person's hand, in an intervention): the hand holds still until its next look,
+        then plans that step afresh from there."""
+        self.start(q_l)
+        self.index, self._resume_at, self._detour = index, index, None
+        self.retries, self.done, self.grip = retries, False, grip
+        self._seg_goal_q = None  # no plan: it holds where it took hold
+        self._t_last = t
+        self.travel = np.zeros(N_JOINTS)

@@ -33,6 +33,8 @@ from teleguide.errors import ConfigError
 from teleguide.learn.export import NumpyModel
 from teleguide.learn.lookahead import DIRECTION as LOOKAHEAD
 from teleguide.learn.lookahead import Lookahead
+from teleguide.learn.takeover import DIRECTION as TAKEOVER
+from teleguide.learn.takeover import Takeover
 from teleguide.learn.value_gradient import DIRECTION, ValueGradient
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.robot.kinematics import ArmKinematics
@@ -46,8 +48,9 @@ from teleguide.sim.backend import (
 from teleguide.sim.cameras import CameraConfig, CameraRenderer
 from teleguide.sim.episode import Episode
 from teleguide.sim.hand import HandImpedance, Hands
+from teleguide.sim.intervention import InterventionConfig, Watcher
 from teleguide.sim.monitor import Monitor, Outcome, SafetyLimits
-from teleguide.sim.operator import ArmOperator, sample_operator
+from teleguide.sim.operator import ArmOperator, OperatorParams, sample_operator
 from teleguide.sim.scene import SceneConfig, build_follower_scene
 from teleguide.sim.tasks import get_task
 from teleguide.sim.tasks.base import DOWN_Y, Task
@@ -87,7 +90,8 @@ def _renderer(platform: SimPlatform, cameras: CameraConfig) -> CameraRenderer | 
 def episode_rngs(seed: int) -> dict[str, np.random.Generator]:
     """Independent streams for each random part of an episode, from one seed."""
     # Appending a name keeps the earlier streams: a child depends only on its index.
-    names = ("init", "operator", "left", "right", "device", "explore")
+    names: tuple[str, ...] = ("init", "operator", "left", "right", "device", "explore")
+    names += ("watcher", "watcher_left", "watcher_right")  # an intervention's second person
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: np.random.default_rng(c) for n, c in zip(names, children, strict=True)}
 
@@ -113,6 +117,7 @@ class EpisodeRun:
         cue_yield: float = 0.0,
         time_limit: float | None = None,
         cameras: CameraConfig = CameraConfig(),
+        intervention: InterventionConfig | None = None,
     ) -> None:
         self.task, self.spec, self.seed, self.exploration = task, spec, seed, exploration
         platform = self.platform = _platform(task, scene)
@@ -139,29 +144,19 @@ class EpisodeRun:
             config = replace(exploration, servo_dt=platform.dt)
             self.session.method = Exploring(self.session.method, config, rngs["explore"])
         kin = ArmKinematics(scene.follower)
-        progress: dict[str, int] = {}  # script progress, shared by the two hands
-        script = task.script()
-        self.hands = Hands(
-            [
-                ArmOperator(
-                    params=self.params,
-                    script=script[s],
-                    coupling=platform.couplings[s],
-                    kinematics=kin,
-                    base_pos=platform.model.body(f"{s}_mount").pos.copy(),
-                    tool_rot=DOWN_Y,
-                    rng=rngs[s],
-                    progress=progress,
-                    side=s,
-                )
-                for s in SIDES
-            ],
-            impedance=(
-                HandImpedance.on_leaders(platform, [self.params] * len(SIDES))
-                if spec.has_leader
-                else None
-            ),
-        )
+        self.hands = self._hands(self.params, [rngs[s] for s in SIDES], kin)
+        # A second person who may take the leaders over (collection only).
+        self.watcher: Watcher | None = None
+        if intervention is not None:
+            if not spec.has_leader:
+                raise ConfigError(f"{spec.name} has no leaders for a watcher to take over")
+            seed_of = int(rngs["watcher"].integers(2**31))
+            watching = sample_operator(intervention.watcher, seed_of)
+            streams = [rngs[f"watcher_{s}"] for s in SIDES]
+            arms = self._hands(watching, streams, kin).arms
+            self.watcher = Watcher(intervention, arms, lambda a: self._hands_of(a, watching))
+        self.novice = self.hands  # the operator's own hands, whoever holds the leaders
+        self.intervening: list[bool] = []  # per policy frame, whether the watcher acted
         self.monitor = Monitor(task, platform.model, scene, limits, time_limit)
         self.observe_every = max(1, round(OBSERVE_PERIOD / platform.dt))
         self.ticks = 0
@@ -180,13 +175,53 @@ class EpisodeRun:
         self._intent = teleop if isinstance(teleop, IntentTeleoperator) else None
         self._leaders = teleop if isinstance(teleop, SimLeaderPair) else None
 
+    def _hands(
+        self, params: OperatorParams, rngs: list[np.random.Generator], kin: ArmKinematics
+    ) -> Hands:
+        """One person's two hands, following the task's script through their own eyes."""
+        platform = self.platform
+        progress: dict[str, int] = {}  # script progress, shared by the two hands
+        script = self.task.script()
+        arms = [
+            ArmOperator(
+                params=params,
+                script=script[s],
+                coupling=platform.couplings[s],
+                kinematics=kin,
+                base_pos=platform.model.body(f"{s}_mount").pos.copy(),
+                tool_rot=DOWN_Y,
+                rng=rng,
+                progress=progress,
+                side=s,
+            )
+            for s, rng in zip(SIDES, rngs, strict=True)
+        ]
+        return self._hands_of(arms, params)
+
+    def _hands_of(self, arms: list[ArmOperator], params: OperatorParams) -> Hands:
+        """Hands for ``arms``, with ``params``' impedance on the leaders where there are."""
+        impedance = (
+            HandImpedance.on_leaders(self.platform, [params] * len(SIDES))
+            if self.spec.has_leader
+            else None
+        )
+        return Hands(arms, impedance=impedance)
+
     def servo_hook(self, t: float, leader, follower) -> None:
-        """The operator looks (every ``OBSERVE_PERIOD``) and moves; the e-stop check."""
+        """The operator looks (every ``OBSERVE_PERIOD``) and moves; the e-stop check. A
+        watcher looks too, and takes the leaders over or hands them back."""
         platform = self.platform
         if self.ticks % self.observe_every == 0:
             seen = self.task.objects(platform.model, platform.data)
-            for arm, (s, site) in zip(self.hands.arms, self._tcp_sites, strict=True):
-                arm.observe(t, {**seen, f"{s}_tcp": platform.data.site_xpos[site].copy()})
+            people = [self.hands.arms] if self.watcher is None else [self.novice.arms]
+            if self.watcher is not None:
+                people.append(self.watcher.arms)
+            for arms in people:
+                for arm, (s, site) in zip(arms, self._tcp_sites, strict=True):
+                    arm.observe(t, {**seen, f"{s}_tcp": platform.data.site_xpos[site].copy()})
+            if self.watcher is not None and self._leaders is not None and self.hands.started:
+                q_l = self._leaders.joint_arrays()[0].copy()
+                self.hands = self.watcher.judge(t, self.novice, q_l)
         self.ticks += 1
         if self._intent is not None:  # nothing to feel: no leader under the hand
             if not self.hands.started:
@@ -206,6 +241,8 @@ class EpisodeRun:
         tick, check the task; True ends the episode."""
         platform = self.platform
         self.features.append(self.task.features(platform.model, platform.data))
+        if self.watcher is not None:
+            self.intervening.append(self.watcher.acting)
         if self.renderer is not None:  # what the cameras see of the state the features saw
             for camera, image in self.renderer.render(platform.data).items():
                 self.images[camera].append(image)
@@ -249,6 +286,8 @@ class EpisodeRun:
         if self.guided is not None:
             frames.update({k: np.array(v[:n]) for k, v in self.assist_log.items()})
         frames.update({f"images.{c}": np.stack(v[:n]) for c, v in self.images.items()})
+        if self.watcher is not None:
+            frames["intervention"] = np.array(self.intervening[:n], dtype=bool)
         return Episode(
             task=self.task.name,
             method=self.spec.name,
@@ -260,6 +299,7 @@ class EpisodeRun:
             operator_effort=self.effort * self.platform.dt if self.spec.has_leader else None,
             exploration=self.exploration,
             attempts=1 + sum(arm.retries for arm in self.hands.arms),
+            takeovers=None if self.watcher is None else self.watcher.takeovers,
         )
 
 
@@ -279,6 +319,7 @@ def run_episode(
     setup: Callable[[EpisodeRun], None] | None = None,
     cameras: CameraConfig = CameraConfig(),
     goal_shift: tuple[float, float] = (0.0, 0.0),
+    intervention: InterventionConfig | None = None,
 ) -> Episode:
     """Run one episode to success, failure or time-out; assisted methods use ``model``, a
     checkpoint directory or a loaded model (no model: they render no guidance). An
@@ -291,7 +332,9 @@ def run_episode(
     it (an operator's misjudgement set by hand, a servo hook). ``cameras`` renders those
     cameras at every policy frame into the episode's ``images.<camera>`` streams.
     ``goal_shift`` (m, world x and y) places the goal that far from where the task puts it
-    (``Task.goal_shift``: the diagnostics' shifted-goal split; zero everywhere else)."""
+    (``Task.goal_shift``: the diagnostics' shifted-goal split; zero everywhere else).
+    ``intervention`` sets a second person watching who takes the leaders over when the
+    episode goes wrong (:mod:`teleguide.sim.intervention`; collection only)."""
     spec = get_method(method)
     if exploration.std > 0 and not spec.has_leader:
         raise ConfigError(f"{method!r} has no leader arm to perturb")
@@ -312,6 +355,7 @@ def run_episode(
         cue_yield=cue_yield,
         time_limit=time_limit,
         cameras=cameras,
+        intervention=intervention,
     )
     if setup is not None:
         setup(run)
@@ -347,10 +391,12 @@ def load_model(path: Path | str | AssistModel | None, task: Task) -> AssistModel
 def with_direction(
     model: AssistModel, task: Task, config: GuidanceConfig, scene: SceneConfig = SceneConfig()
 ) -> AssistModel:
-    """``model``, with the ``value_gradient`` or ``model`` direction added where
-    ``config`` takes it (they need the task's object features, the arms' bases and the
-    couplings)."""
-    if config.direction not in (DIRECTION, LOOKAHEAD) or config.direction in model.directions:
+    """``model``, with the ``value_gradient``, ``model`` or ``intervention`` direction
+    added where ``config`` takes it (they need the task's object features, the arms'
+    bases and the couplings)."""
+    if config.direction not in (DIRECTION, LOOKAHEAD, TAKEOVER):
+        return model
+    if config.direction in model.directions:
         return model
     platform = _platform(task, scene)  # compiled once per process
     bases = {
@@ -364,6 +410,9 @@ def with_direction(
     if config.direction == LOOKAHEAD:
         dynamics = model.dynamics if isinstance(model, NumpyModel) else None
         return Lookahead(model, names, bases, gains, config, kinematics, goal, dynamics)
+    if config.direction == TAKEOVER:
+        takeover = model.takeover if isinstance(model, NumpyModel) else None
+        return Takeover(model, names, bases, gains, config, kinematics, goal, takeover)
     near = model.near_value if isinstance(model, NumpyModel) else None
     return ValueGradient(model, names, bases, gains, config, kinematics, goal, near)
 

@@ -1,0 +1,102 @@
+"""An expert who watches a novice's episode takes the leaders over where a careful step
+goes wrong, hands them back once the step is done, and the frames say who acted."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from teleguide.data.reader import load_dataset
+from teleguide.data.schema import INTERVENTION
+from teleguide.errors import ConfigError
+from teleguide.sim.collect import CollectConfig, collect
+from teleguide.sim.intervention import InterventionConfig
+from teleguide.sim.rollout import run_episode
+
+# Novice peg insertions that the watcher takes over (measured: 2-4 takeovers each).
+SEED = 5000
+
+
+@pytest.fixture(scope="module")
+def watched():
+    """One novice peg episode alone and the same one watched by an expert."""
+    alone = run_episode("peg_insert", "factr", "novice", SEED)
+    with_expert = run_episode(
+        "peg_insert", "factr", "novice", SEED, intervention=InterventionConfig()
+    )
+    return alone, with_expert
+
+
+def test_the_expert_takes_over_and_hands_back(watched):
+    _, episode = watched
+    taken = episode.frames[INTERVENTION]
+    assert taken.dtype == bool and len(taken) == len(episode.frames["timestamp"])
+    assert episode.takeovers is not None and episode.takeovers >= 1
+    # The novice holds the leaders at the start and between takeovers: one stretch of
+    # frames per takeover (the last may begin after the last frame).
+    assert not taken[0] and 0 < taken.mean() < 0.5
+    starts = np.flatnonzero(np.diff(taken.astype(int)) == 1)
+    assert len(starts) in (episode.takeovers, episode.takeovers - 1)
+
+
+def test_nothing_changes_before_the_first_takeover(watched):
+    """The watcher looks through streams of its own: until it acts, the episode is the
+    novice's alone, frame for frame (the frame before the first taken over holds a
+    command that the takeover ended: its mean runs to the next frame)."""
+    alone, episode = watched
+    first = int(np.argmax(episode.frames[INTERVENTION]))
+    assert first > 10
+    for key, values in alone.frames.items():
+        if key in episode.frames:
+            np.testing.assert_array_equal(
+                episode.frames[key][: first - 1], values[: first - 1], key
+            )
+    assert not np.array_equal(episode.frames["action.right_joint.vel"][: first + 5],
+                              alone.frames["action.right_joint.vel"][: first + 5])  # fmt: skip
+
+
+def test_the_same_seed_gives_the_same_intervention(watched):
+    _, episode = watched
+    again = run_episode("peg_insert", "factr", "novice", SEED, intervention=InterventionConfig())
+    np.testing.assert_array_equal(again.frames[INTERVENTION], episode.frames[INTERVENTION])
+    np.testing.assert_array_equal(again.frames["action.right_joint.vel"],
+                                  episode.frames["action.right_joint.vel"])  # fmt: skip
+    assert again.outcome == episode.outcome
+
+
+@pytest.mark.parametrize(
+    "change", [{"takeover_error": 0.0}, {"approach": -1.0}, {"confirm_s": float("nan")}]
+)
+def test_the_intervention_settings_are_checked(change):
+    with pytest.raises(ConfigError, match=next(iter(change))):
+        InterventionConfig(**change)
+
+
+def test_an_unknown_watcher_is_named():
+    with pytest.raises(ConfigError, match="expert"):
+        InterventionConfig(watcher="robot")
+
+
+def test_a_method_without_leaders_has_nothing_to_take_over(tmp_path):
+    with pytest.raises(ConfigError, match="no leaders"):
+        CollectConfig("peg_insert", method="vr", intervene="expert", out=tmp_path)
+
+
+def test_a_collection_with_a_watcher_records_who_acted(tmp_path):
+    out = tmp_path / "watched"
+    summary = collect(
+        CollectConfig(
+            "peg_insert", operators="novice", episodes=2, seed=SEED, out=out, intervene="expert"
+        ),
+        progress=False,
+    )
+    assert summary["takeovers"]["total"] >= 2
+    dataset = load_dataset(out)
+    assert dataset.features[INTERVENTION]["dtype"] == "bool"
+    frames = dataset.episode(0)
+    assert frames[INTERVENTION].any() and not frames[INTERVENTION].all()
+    assert dataset.episodes[0]["intervene"] == "expert"
+    assert dataset.episodes[0]["takeovers"] >= 1
+    json.loads((out / "summary.json").read_text())  # written whole
