@@ -211,13 +211,16 @@ def collect_hw(
     skill: str = "unknown",
     duration: float = 60.0,
     task: str = "bimanual teleoperation",
+    interventions: bool = False,
 ) -> None:
     """Collect labelled episodes on the real station (``--robot xarm --leader
     dynamixel --station FILE``) into a LeRobot v3 dataset at ``out`` (appended to when
     it exists), each up to ``duration`` seconds, and write its summary.json. After each
     episode press s (success), f (failure), d (discard) or q (quit); during one, x marks
     the failure frame and s, f, d or q end it at once. A USB foot pedal set to type
-    those keys works the same. ``skill``: expert, intermediate, novice or unknown."""
+    those keys works the same. ``skill``: expert, intermediate, novice or unknown. With
+    ``--interventions``, an expert standing by presses i as it takes the leaders over
+    and again as it hands them back; the frames record ``intervention``."""
     from teleguide.hw.labels import TerminalLabels
     from teleguide.hw.recording import RecordingConfig, record_episodes
     from teleguide.sim.operator import SKILLS
@@ -232,6 +235,7 @@ def collect_hw(
         operator=operator,
         skill=skill,
         task=task,
+        interventions=interventions,
     )
     parts = _station_parts(method, robot, leader, station)
     with TerminalLabels() as labels:

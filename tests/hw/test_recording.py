@@ -15,7 +15,7 @@ import pytest
 from teleguide.arms import SIDES
 from teleguide.data.columns import frame_columns, stack_frames
 from teleguide.data.reader import load_dataset
-from teleguide.data.schema import CONTACT, ENVIRONMENT, STATE
+from teleguide.data.schema import CONTACT, ENVIRONMENT, INTERVENTION, STATE
 from teleguide.errors import ConfigError, DatasetError
 from teleguide.hw.dynamixel.config_dynamixel import DynamixelLeaderConfig
 from teleguide.hw.labels import LabelKeys, TerminalLabels
@@ -137,6 +137,18 @@ def test_keys_during_an_episode_mark_the_failure_and_end_it_and_quit_stops(platf
     assert summary["sessions_this_run"] == 2
 
 
+def test_the_intervene_key_records_who_acted(platform, tmp_path):
+    """An expert standing by presses i as it takes the leaders and again as it lets go:
+    the frames from each press on are its, the episode counts its takeovers."""
+    labels = ScriptedLabels([Script("s", during={1: "i", 3: "I"})])
+    config = RecordingConfig(out=tmp_path / "ds", episodes=1, duration=DURATION, interventions=True)
+    record_episodes(config, *_parts(platform), labels=labels, say=lambda line: None)
+    dataset = load_dataset(tmp_path / "ds")
+    dataset.validate()
+    assert dataset.episode(0)[INTERVENTION].tolist() == [False, True, True, False, False]
+    assert dataset.episodes[0]["takeovers"] == 1 and dataset.episodes[0]["outcome"] == "success"
+
+
 def test_quit_at_the_label_keeps_the_dataset_and_a_second_run_appends(platform, tmp_path):
     _record(platform, tmp_path / "ds", [Script("s"), Script("q")], episodes=3)
     dataset = load_dataset(tmp_path / "ds")
@@ -194,7 +206,7 @@ _COMMAND = (("joint.vel", 7), ("gripper.pos", 1))
 
 
 def test_label_keys_and_settings_are_checked(tmp_path):
-    with pytest.raises(ConfigError, match="five different keys"):
+    with pytest.raises(ConfigError, match="six different keys"):
         LabelKeys(now="S")
     with pytest.raises(ConfigError, match="single printable"):
         LabelKeys(success="ss")

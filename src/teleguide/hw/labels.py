@@ -30,13 +30,16 @@ class LabelKeys:
     discard: str = "d"  # the episode is not written
     quit: str = "q"  # no more episodes (during one: it ends, and is still labelled)
     now: str = "x"  # during an episode, "it failed here": the failure frame
+    # During an episode, a second person (an expert watching) takes the leaders over, or
+    # hands them back: recorded as ``intervention`` where the recording asks for it.
+    intervene: str = "i"
 
     def __post_init__(self) -> None:
-        keys = [self.success, self.failure, self.discard, self.quit, self.now]
+        keys = [self.success, self.failure, self.discard, self.quit, self.now, self.intervene]
         if any(len(k) != 1 or not k.isprintable() or k.isspace() for k in keys):
             raise ConfigError(f"LabelKeys must be single printable characters; got {keys}")
         if len({k.lower() for k in keys}) != len(keys):
-            raise ConfigError(f"LabelKeys must be five different keys; got {keys}")
+            raise ConfigError(f"LabelKeys must be six different keys; got {keys}")
 
     @property
     def choices(self) -> str:
@@ -56,6 +59,10 @@ class LabelKeys:
     def is_now(self, key: str) -> bool:
         """Whether ``key`` is the "it failed here" key."""
         return key.lower() == self.now.lower()
+
+    def is_intervene(self, key: str) -> bool:
+        """Whether ``key`` is the "I take over / I hand back" key."""
+        return key.lower() == self.intervene.lower()
 
 
 class LabelSource(Protocol):

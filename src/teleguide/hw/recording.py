@@ -8,7 +8,10 @@ session the operator's key labels it (:mod:`teleguide.hw.labels`): success, fail
 discard (not written) or quit (not written, and no more episodes). During it, the "now"
 key marks the failure frame (a failure without one fails at its last frame), an outcome
 key ends it at once with that outcome, and the quit key ends it, still to be labelled,
-and the collection after it.
+and the collection after it. With ``interventions``, the intervene key, pressed by an
+expert standing by as it takes the handles and again as it lets go (a second pedal),
+toggles who acts, recorded per frame as ``intervention`` (``collect --intervene`` in
+simulation; docs/hardware.md).
 
 Each labelled episode is written as soon as it is labelled, by the crash-safe writer: a
 kill, a fault or Ctrl-C loses at most the episode in progress, and running again on the
@@ -22,10 +25,12 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from teleguide.data import lerobot as fmt
 from teleguide.data.columns import frame_columns, stack_frames
 from teleguide.data.labels import outcome_counts
-from teleguide.data.schema import features
+from teleguide.data.schema import INTERVENTION, features
 from teleguide.data.writer import DatasetWriter
 from teleguide.errors import ConfigError
 from teleguide.hw.labels import LabelKeys, LabelSource, ask_label
@@ -50,6 +55,8 @@ class RecordingConfig:
     skill: str = "unknown"  # their skill (expert, intermediate, novice), for the splits
     task: str = "bimanual teleoperation"  # the dataset's task (LeRobot's task text)
     keys: LabelKeys = LabelKeys()
+    # Record who acts (the intervene key toggles it) as the frames' ``intervention``.
+    interventions: bool = False
 
     def __post_init__(self) -> None:
         if self.episodes < 1 or not (math.isfinite(self.duration) and self.duration > 0):
@@ -71,11 +78,18 @@ class _Keys:
         self.frames: list[Frame] = []
         self.failure_frame: int | None = None
         self.pressed: str | None = None  # the outcome (or quit) pressed during the episode
+        self.intervening = False  # whether the second person holds the leaders
+        self.taken: list[bool] = []  # per frame, whether it did
+        self.takeovers = 0
 
     def __call__(self, frame: Frame) -> bool:
         self.frames.append(frame)
         key = self.source.poll()
-        if key is None:
+        if key is not None and self.keys.is_intervene(key):
+            self.intervening = not self.intervening
+            self.takeovers += self.intervening
+        self.taken.append(self.intervening)  # a press counts from its own frame on
+        if key is None or self.keys.is_intervene(key):
             return False
         if self.keys.is_now(key):
             if self.failure_frame is None:
@@ -142,7 +156,11 @@ def record_episodes(
             f"RecordingConfig.duration must be at least one frame ({session.policy_dt} s)"
         )
     keys = config.keys
-    writer = DatasetWriter(Path(config.out), round(1 / session.policy_dt), features(None))
+    writer = DatasetWriter(
+        Path(config.out),
+        round(1 / session.policy_dt),
+        features(None, intervention=config.interventions),
+    )
     discarded = sessions = 0
     for number in range(1, config.episodes + 1):
         say(
@@ -165,7 +183,10 @@ def record_episodes(
             say(f"episode {number} discarded")
         else:
             success = label == "success"
-            columns = frame_columns(stack_frames(hook.frames), success)
+            streams = stack_frames(hook.frames)
+            if config.interventions:
+                streams[INTERVENTION] = np.array(hook.taken, dtype=bool)
+            columns = frame_columns(streams, success)
             record = station_record(
                 success,
                 hook.failure_frame,
@@ -175,6 +196,8 @@ def record_episodes(
                 config,
                 report,
             )
+            if config.interventions:
+                record["takeovers"] = hook.takeovers
             index = writer.add_episode(columns, config.task, record)
             _write_summary(writer, sessions, discarded)  # kept current: a fault may follow
             say(f"episode {number} written as {index}: {label}")
