@@ -109,10 +109,17 @@ def _directions(model: NumpyModel) -> list[tuple[str, str, GuidanceConfig]]:
         lookahead = GuidanceConfig(direction="model")
         out.append(("model (look-ahead, goal value)", "model", lookahead))
     if model.goal_value is not None and model.takeover is not None:
+        # The expert's command across (the default), with its vertical part, and from the
+        # operators' fitted mean or the command of the moment, with the vertical.
         taken = GuidanceConfig(direction="intervention")
-        out.append(("intervention (the expert's takeovers)", "intervention", taken))
-        across = replace(taken, takeover_vertical=False)
-        out.append(("intervention, across only", "intervention", across))
+        out.append(("intervention, the expert's command alone, across", "intervention", taken))
+        vertical = replace(taken, takeover_vertical=True)
+        out.append(("intervention, the expert's command alone", "intervention", vertical))
+        for reference, label in (("operators", "the operators' mean"), ("command", "the command")):
+            away = replace(vertical, takeover_reference=reference)  # type: ignore[arg-type]
+            out.append((f"intervention, from {label}", "intervention", away))
+            across = replace(away, takeover_vertical=False)
+            out.append((f"intervention, from {label}, across", "intervention", across))
     return out
 
 

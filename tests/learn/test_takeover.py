@@ -58,24 +58,28 @@ def takeover(tmp_path_factory, tiny_learn):
     out = tmp_path_factory.mktemp("takeover")
     x, v, taken = _examples()
     meta = train_takeover(x, v, taken, np.array(INPUTS), out, tiny_learn(takeover_steps=600))
-    assert meta["takeover_examples"] == int(taken.sum()) and meta["weighting"] == "iwr"
+    assert meta["takeover_examples"] == int(taken.sum()) and meta["weighting"] == "hg_dagger"
     loaded = TakeoverMotion.load(out)
     assert loaded is not None and list(loaded.inputs) == INPUTS
     return loaded
 
 
-def test_the_takeover_model_learns_the_experts_steering(takeover):
+def test_the_takeover_model_learns_the_experts_steering_and_the_operators_descent(takeover):
     probe = np.array([[0.015, -0.01, 0.02], [-0.012, 0.0, 0.01]])
     v = takeover.velocity(probe)
     steer = -2.0 * probe[:, :2]
     cosine = (v[:, :2] * steer).sum(1) / (np.linalg.norm(v[:, :2], axis=1) * np.hypot(*steer.T))
     assert (cosine > 0.9).all()
+    near = np.array([[0.001, 0.0, 0.02], [0.0, -0.002, 0.01]])  # where the operators act
+    np.testing.assert_allclose(takeover.operators(near), [[0.0, 0.0, -0.02]] * 2, atol=4e-3)
 
 
+@pytest.mark.parametrize("reference", ["none", "operators", "command"])
 @pytest.mark.parametrize("offset", [(0.012, -0.008), (-0.015, 0.006)])
-def test_the_direction_steers_toward_the_experts_command(takeover, offset):
+def test_the_direction_steers_toward_the_experts_command(takeover, offset, reference):
+    """Where the expert steered and the operators went down, every reference steers."""
     goal = _offset_goal_value(INPUTS)
-    config = GuidanceConfig(direction=DIRECTION)
+    config = GuidanceConfig(direction=DIRECTION, takeover_reference=reference)
     direction = Takeover(OffsetValue(), NAMES, BASES, GAINS, config, KIN, goal, takeover)
     s = _state(offset)
     _, _, chosen, correction = direction.step(s, np.zeros(16))
@@ -91,15 +95,25 @@ def test_the_direction_steers_toward_the_experts_command(takeover, offset):
 
 
 def test_an_operator_doing_what_the_expert_did_is_left_alone(takeover):
-    """Where the operator's own command moves the peg as the expert's would, nothing is
-    asked beyond the model's small fitting error."""
+    """From the command of the moment: where the operator's own command moves the peg as
+    the expert's would, nothing is asked beyond the model's small fitting error."""
     goal = _offset_goal_value(INPUTS)
-    config = GuidanceConfig(direction=DIRECTION)
+    config = GuidanceConfig(
+        direction=DIRECTION, takeover_reference="command", takeover_vertical=True
+    )
     direction = Takeover(OffsetValue(), NAMES, BASES, GAINS, config, KIN, goal, takeover)
     s = _state((0.012, -0.008))
     first = direction.step(s, np.zeros(16))[3]
     a = first.copy()  # the operator already commands the correction
     assert np.linalg.norm(direction.step(s, a)[3]) < 0.2 * np.linalg.norm(first)
+
+
+def test_across_only_keeps_the_vertical_out(takeover):
+    goal = _offset_goal_value(INPUTS)
+    config = GuidanceConfig(direction=DIRECTION, takeover_reference="operators")
+    direction = Takeover(OffsetValue(), NAMES, BASES, GAINS, config, KIN, goal, takeover)
+    chosen = direction.step(_state((0.012, -0.008)), np.zeros(16))[2]
+    assert all(v[2] == 0.0 for v in chosen.values()) and any(v.any() for v in chosen.values())
 
 
 def test_the_direction_needs_its_takeover_model():

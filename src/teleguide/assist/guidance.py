@@ -69,6 +69,8 @@ RISK_SOURCES: tuple[RiskSource, ...] = get_args(RiskSource)
 Direction = Literal["actor", "chunk", "prior", "value_gradient", "model", "intervention"]
 DIRECTIONS: tuple[Direction, ...] = get_args(Direction)
 GradientValue = Literal["q", "aux", "goal"]
+TakeoverReference = Literal["operators", "command", "none"]
+TAKEOVER_REFERENCES: tuple[TakeoverReference, ...] = get_args(TakeoverReference)
 GRADIENT_VALUES: tuple[GradientValue, ...] = get_args(GradientValue)
 # What holds a part back: the goal value's upward slope, or the near-term value's gain
 # from a move across.
@@ -170,8 +172,16 @@ class GuidanceConfig:
     # The "intervention" direction (teleguide.learn.takeover): toward the command of the
     # expert who took the leaders over in an intervention collection (the takeover model,
     # LearnConfig.takeover_steps), each tool's offset capped at gradient_cap; False keeps
-    # its part across only.
-    takeover_vertical: bool = True
+    # its part across only. From what: "none", the expert's command alone, a field like
+    # the value's slope; "operators", the operators' fitted mean command at the state
+    # (what the expert does differently there); or "command", the operator's own command
+    # of the moment. Chosen on the agreement with the oracle of fresh validation frames:
+    # across, from none, +0.43 on peg and +0.63 on cup; from the operators' mean -0.31
+    # and +0.21 (it compares the expert's fine corrections with the operators' transit);
+    # from the command of the moment +0.02 and 0.00 (one frame's tremor and pace);
+    # docs/results/directions.md.
+    takeover_vertical: bool = False
+    takeover_reference: TakeoverReference = "none"
 
     def __post_init__(self) -> None:
         check_name("guidance law", self.law, LAWS)
@@ -179,6 +189,7 @@ class GuidanceConfig:
         check_name("guidance direction", self.direction, DIRECTIONS)
         check_name("gradient value", self.gradient_value, GRADIENT_VALUES)
         check_name("hold-back value", self.hold_back_value, HOLD_BACK_VALUES)
+        check_name("takeover reference", self.takeover_reference, TAKEOVER_REFERENCES)
         if not (math.isfinite(self.hold_back_memory_s) and self.hold_back_memory_s >= 0):
             raise ConfigError(
                 f"GuidanceConfig.hold_back_memory_s must be >= 0 s; got {self.hold_back_memory_s}"

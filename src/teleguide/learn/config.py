@@ -109,11 +109,12 @@ class LearnConfig:
     # velocity of the goal-frame positions under the command of the expert who took the
     # leaders over, fitted on a dataset that records interventions (collect --intervene),
     # after the checkpoint is written, with the goal value's members and width,
-    # takeover_steps updates each, its frames weighted by takeover_weighting: "iwr" (the
-    # takeover frames weigh as much as all the others together) or "hg_dagger" (the
-    # takeover frames alone). A dataset without interventions, or 0 steps: none.
+    # takeover_steps updates each, its frames weighted by takeover_weighting: "hg_dagger"
+    # (the takeover frames alone) or "iwr" (every frame, the takeover frames weighing as
+    # much as all the others together); and the operators' own, on the other frames. A
+    # dataset without interventions, or 0 steps: none.
     takeover_steps: int = 3000
-    takeover_weighting: Literal["iwr", "hg_dagger"] = "iwr"
+    takeover_weighting: Literal["iwr", "hg_dagger"] = "hg_dagger"
     # Calibration: Q_min, Q_max at robust quantiles of Q(s, a_data) over the training
     # set; tau at a low quantile of the normalised score over successful trajectories.
     q_low_quantile: float = 0.02

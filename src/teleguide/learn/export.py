@@ -283,29 +283,46 @@ class GoalDynamics:
         return delta + mean, spread
 
 
-class TakeoverMotion:
-    """The takeover model (:mod:`teleguide.learn.intervention`): how fast the goal value's
-    inputs would move (m/s) under the command of the expert who takes over, as a function
-    of where they are (NumPy, batch first)."""
+class _Ensemble:
+    """Members of one MLP shape side by side, each ``x -> SiLU -> SiLU -> out``, named
+    ``<prefix><k>.<layer>`` in the weights."""
 
-    def __init__(self, weights: dict[str, np.ndarray], inputs: Sequence[int]) -> None:
-        w = {k: np.asarray(v, dtype=np.float64) for k, v in weights.items()}
-        self.inputs = np.asarray(inputs, dtype=np.intp)
-        members = sorted({k.split(".")[0] for k in w if k.startswith("net")})
-        n = len(self.inputs)
-        if not members or w[f"{members[0]}.0.weight"].shape[1] != n:
+    def __init__(self, w: dict[str, np.ndarray], prefix: str, width: int, what: str) -> None:
+        names = {k.split(".")[0] for k in w}
+        members = sorted(n for n in names if n.startswith(prefix) and n[len(prefix) :].isdigit())
+        if not members or w[f"{members[0]}.0.weight"].shape[1] != width:
             raise CheckpointError(
-                f"takeover model reads {n} inputs; its {len(members)} networks' first "
-                "layers take another number"
+                f"{what} reads {width} inputs; its {len(members)} networks' first layers "
+                "take another number"
             )
-        self._members = len(members)
-        self._x_mean, self._x_std, self._v_std = w["x_mean"], w["x_std"], w["velocity_std"]
+        self.members = len(members)
         self._first = np.concatenate([w[f"{m}.0.weight"].T for m in members], axis=1)
         self._first_b = np.concatenate([w[f"{m}.0.bias"] for m in members])
         self._second = np.stack([w[f"{m}.2.weight"].T for m in members])
         self._second_b = np.stack([w[f"{m}.2.bias"][None] for m in members])
         self._out = np.stack([w[f"{m}.4.weight"].T for m in members])  # (members, hidden, n)
         self._out_b = np.stack([w[f"{m}.4.bias"][None] for m in members])
+
+    def mean(self, z: np.ndarray) -> np.ndarray:
+        """The members' mean output at inputs ``z`` (B, width)."""
+        z1 = z @ self._first + self._first_b
+        h = (z1 * _sigmoid(z1)).reshape(len(z), self.members, -1).transpose(1, 0, 2)
+        z2 = np.matmul(h, self._second) + self._second_b
+        return (np.matmul(z2 * _sigmoid(z2), self._out) + self._out_b).mean(axis=0)
+
+
+class TakeoverMotion:
+    """The takeover model (:mod:`teleguide.learn.intervention`): how fast the goal value's
+    inputs would move (m/s) under the command of the expert who takes over, and under the
+    operators' own, as functions of where they are (NumPy, batch first)."""
+
+    def __init__(self, weights: dict[str, np.ndarray], inputs: Sequence[int]) -> None:
+        w = {k: np.asarray(v, dtype=np.float64) for k, v in weights.items()}
+        self.inputs = np.asarray(inputs, dtype=np.intp)
+        n = len(self.inputs)
+        self._expert = _Ensemble(w, "net", n, "takeover model")
+        self._operators = _Ensemble(w, "operators", n, "takeover model's operators")
+        self._x_mean, self._x_std, self._v_std = w["x_mean"], w["x_std"], w["velocity_std"]
 
     @classmethod
     def load(cls, directory: Path | str) -> TakeoverMotion | None:
@@ -319,14 +336,15 @@ class TakeoverMotion:
         )
 
     def velocity(self, x: np.ndarray) -> np.ndarray:
-        """The members' mean velocity of the inputs (B, inputs; m/s) at raw inputs ``x``
+        """The expert's mean velocity of the inputs (B, inputs; m/s) at raw inputs ``x``
         (B, inputs: the observations' entries at :attr:`inputs`)."""
         z = (np.asarray(x, dtype=np.float64) - self._x_mean) / self._x_std
-        z1 = z @ self._first + self._first_b
-        h = (z1 * _sigmoid(z1)).reshape(len(z), self._members, -1).transpose(1, 0, 2)
-        z2 = np.matmul(h, self._second) + self._second_b
-        out = np.matmul(z2 * _sigmoid(z2), self._out) + self._out_b  # (members, B, n)
-        return out.mean(axis=0) * self._v_std
+        return self._expert.mean(z) * self._v_std
+
+    def operators(self, x: np.ndarray) -> np.ndarray:
+        """The operators' mean velocity of the inputs there (B, inputs; m/s)."""
+        z = (np.asarray(x, dtype=np.float64) - self._x_mean) / self._x_std
+        return self._operators.mean(z) * self._v_std
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:

@@ -13,11 +13,16 @@ second)::
     v = their rigid velocity under the frame's command     (m/s)
     L_k = sum_t w_t ||f_k(x_t) - v_t / std(v)||^2 / sum_t w_t,   prediction = mean_k f_k
 
-on the goal value's frames (a part within its radius of its goal). The weights are
-Intervention Weighted Regression's (Mandlekar et al. 2020): the takeover frames weigh
-together as much as all the others (``"iwr"``), so that where the expert took over its
-command wins and elsewhere the operators' own is kept; ``"hg_dagger"`` fits the takeover
-frames alone (Kelly et al. 2019). The critic trains on every frame, as before. It is
+on the goal value's frames (a part within its radius of its goal): the expert's networks
+on the takeover frames alone (``"hg_dagger"``, Kelly et al. 2019), or on every frame with
+the takeover frames weighing together as much as all the others (``"iwr"``, Intervention
+Weighted Regression: Mandlekar et al. 2020); and beside them the operators' networks, the
+same fit on the frames where the operator acted. One frame's command is a poor sample of
+what anyone means to do there (tremor and pace move a peg's tip 18-60 mm/s across on
+peg's frames near the hole, in every direction), but the fitted means are smooth: the
+difference of the two is what the expert does *differently* at that state, where the
+difference to one frame's command is mostly that frame's noise. The critic trains on
+every frame, as before. It is
 fitted after the checkpoint is written, on the platform's geometry
 (:func:`teleguide.sim.lookahead.fit_takeover`), with a random stream of its own, and saved
 beside it as ``takeover.safetensors``; :class:`teleguide.learn.export.TakeoverMotion` is
@@ -105,40 +110,49 @@ def train_takeover(
     config: LearnConfig,
 ) -> dict:
     """Fit the takeover model on the examples of :func:`takeover_examples` with
-    ``config``'s ``takeover_*`` settings (the goal value's width and members) and save it
-    in ``out``; returns what ``takeover.json`` records."""
-    weights = iwr_weights(taken, config.takeover_weighting)
-    keep = weights > 0
+    ``config``'s ``takeover_*`` settings (the goal value's width and members), the
+    expert's networks and the operators', and save it in ``out``; returns what
+    ``takeover.json`` records."""
+    expert = iwr_weights(taken, config.takeover_weighting)
+    operators = (~np.asarray(taken, dtype=bool)).astype(np.float64)
+    if not operators.any():
+        raise DatasetError("the takeover model needs frames near a goal where the operator acted")
+    keep = expert > 0
     x_mean = x[keep].mean(0)
     x_std = np.full(x.shape[1], config.near_value_scale)  # centimetres, as the near value
-    v_std = np.maximum(np.sqrt(np.square(v[keep]).mean(0)), 1e-6)  # RMS: 0 at rest
+    # RMS over every example (0 at rest), so that both fits see targets of order 1.
+    v_std = np.maximum(np.sqrt(np.square(v).mean(0)), 1e-6)
     z = torch.as_tensor((x - x_mean) / x_std, dtype=torch.float32)
     y = torch.as_tensor(v / v_std, dtype=torch.float32)
-    w = torch.as_tensor(weights, dtype=torch.float32)
     generator = torch.Generator().manual_seed(config.seed + 11)  # a stream of its own
     tensors = {
         "x_mean": torch.as_tensor(x_mean, dtype=torch.float32),
         "x_std": torch.as_tensor(x_std, dtype=torch.float32),
         "velocity_std": torch.as_tensor(v_std, dtype=torch.float32),
     }
-    # Batches drawn in proportion to the weights: the weighted loss, at a steadier noise.
-    draw = w / w.sum()
-    losses = []
-    for member in range(config.goal_value_members):
-        torch.manual_seed(config.seed + 11 + 1000 * member)
-        net = _network(x.shape[1], config.goal_value_hidden)
-        opt = torch.optim.Adam(net.parameters(), lr=1e-3)
-        loss = torch.zeros(())
-        for _ in range(config.takeover_steps):
-            idx = torch.multinomial(draw, config.batch_size, replacement=True, generator=generator)
-            loss = torch.mean(torch.square(net(z[idx]) - y[idx]))
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-        losses.append(float(loss.item()))
-        tensors |= {
-            f"net{member}.{k}": t.detach().contiguous() for k, t in net.state_dict().items()
-        }
+    losses: dict[str, list[float]] = {}
+    for prefix, weights in (("net", expert), ("operators", operators)):
+        # Batches drawn in proportion to the weights: the weighted loss, at a steadier noise.
+        draw = torch.as_tensor(weights / weights.sum(), dtype=torch.float32)
+        losses[prefix] = []
+        for member in range(config.goal_value_members):
+            torch.manual_seed(config.seed + 11 + 1000 * member + (prefix != "net"))
+            net = _network(x.shape[1], config.goal_value_hidden)
+            opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+            loss = torch.zeros(())
+            for _ in range(config.takeover_steps):
+                idx = torch.multinomial(
+                    draw, config.batch_size, replacement=True, generator=generator
+                )
+                loss = torch.mean(torch.square(net(z[idx]) - y[idx]))
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+            losses[prefix].append(float(loss.item()))
+            tensors |= {
+                f"{prefix}{member}.{k}": t.detach().contiguous()
+                for k, t in net.state_dict().items()
+            }
     save_file(tensors, str(Path(out) / TAKEOVER_FILE))
     meta = {
         "inputs": [int(i) for i in inputs],
@@ -148,7 +162,8 @@ def train_takeover(
         "steps": config.takeover_steps,
         "examples": len(x),
         "takeover_examples": int(np.asarray(taken).sum()),
-        "losses": losses,
+        "losses": losses["net"],
+        "operator_losses": losses["operators"],
     }
     (Path(out) / TAKEOVER_META).write_text(json.dumps(meta, indent=2) + "\n")
     return meta

@@ -8,12 +8,14 @@ the grasp the value gradient uses (:mod:`teleguide.learn.value_gradient`)::
 
     x         = the goal-frame positions               (the goal value's inputs)
     u_expert  = f(x)                                   (the takeover model, m/s)
-    u_tele    = their rigid velocity under a_tele      (ValueGradient.free_motion)
-    v         = argmin_v ||M^T v - (u_expert - u_tele)||,  M = each tool's unit steps
+    u_ref     = g(x), the operators' fitted mean there  (takeover_reference "operators"),
+                their rigid velocity under a_tele       ("command": ValueGradient.free_motion)
+                or 0                                    ("none": the expert's command alone)
+    v         = argmin_v ||M^T v - (u_expert - u_ref)||,  M = each tool's unit steps
     a_assist  = a_tele + J_p^+ v_side, v_side capped at gradient_cap
 
 with the vertical kept (``takeover_vertical``): an expert who holds a misaligned peg up
-while it steers is the hold-back too. Where the operator does what the expert did, the
+while it steers is the hold-back too. Where the operators do what the expert did, the
 correction vanishes; where no part is near its goal, it asks for nothing. NumPy only.
 """
 
@@ -91,8 +93,14 @@ class Takeover(ValueGradient):
         steps = self._goal_steps(s64, tools, axes=3)  # (3 sides, inputs)
         if not steps.any():
             return score, failure, {}, correction  # no hand holds a part or its goal
-        wanted = self.takeover.velocity(s64[goal.inputs][None])[0]
-        operator = self._tool_velocity(jacobians, a64) @ steps
+        x = s64[goal.inputs][None]
+        wanted = self.takeover.velocity(x)[0]
+        if c.takeover_reference == "operators":
+            operator = self.takeover.operators(x)[0]
+        elif c.takeover_reference == "command":
+            operator = self._tool_velocity(jacobians, a64) @ steps
+        else:
+            operator = np.zeros_like(wanted)
         velocity = np.linalg.lstsq(steps.T, wanted - operator, rcond=None)[0]
         if not np.isfinite(velocity).all():
             return score, failure, {}, correction  # a broken model asks for nothing

@@ -14,7 +14,7 @@ from teleguide.data.transitions import Transitions, build_transitions
 from teleguide.errors import CheckpointError
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.dynamics import chunk_examples, train_dynamics
-from teleguide.learn.export import DYNAMICS_META, NumpyModel
+from teleguide.learn.export import DYNAMICS_META, TAKEOVER_FILE, TAKEOVER_META, NumpyModel
 from teleguide.learn.intervention import intervened, takeover_examples, train_takeover
 from teleguide.learn.value_gradient import ValueGradient
 from teleguide.sim.rollout import with_direction
@@ -50,6 +50,8 @@ def fit_takeover(model_dir: Path | str, config: LearnConfig) -> dict:
     episodes, whose dataset records interventions; returns what ``takeover.json``
     records."""
     model_dir = Path(model_dir)
+    for name in (TAKEOVER_FILE, TAKEOVER_META):  # replaced: an older one need not load
+        (model_dir / name).unlink(missing_ok=True)
     model, geometry, dataset, t = _training_geometry(model_dir, config, "the takeover model")
     x, v, taken = takeover_examples(geometry, t, intervened(dataset, t))
     assert model.goal_value is not None  # takeover_examples checked it
