@@ -84,7 +84,7 @@ def test_a_method_without_leaders_has_nothing_to_take_over(tmp_path):
         CollectConfig("peg_insert", method="vr", intervene="expert", out=tmp_path)
 
 
-def test_a_collection_with_a_watcher_records_who_acted(tmp_path):
+def test_a_collection_with_a_watcher_records_who_acted(tmp_path, load_benchmark):
     out = tmp_path / "watched"
     summary = collect(
         CollectConfig(
@@ -100,3 +100,5 @@ def test_a_collection_with_a_watcher_records_who_acted(tmp_path):
     assert dataset.episodes[0]["intervene"] == "expert"
     assert dataset.episodes[0]["takeovers"] >= 1
     json.loads((out / "summary.json").read_text())  # written whole
+    table = load_benchmark("intervention_data").describe(out).splitlines()
+    assert table[0].startswith("| watched | novice | 2 |") and table[-1].startswith("| watched | all |")
