@@ -1,7 +1,8 @@
 """What an intervention collection holds: per task, episodes and outcomes by skill, the
 takeovers, and the share of frames the watching expert acted in, overall and near the goal.
 
-    python benchmarks/intervention_data.py runs/intervene/data/peg_insert runs/intervene/data/cup_handover
+    python benchmarks/intervention_data.py runs/intervene/data/peg_insert \
+        runs/intervene/data/cup_handover
 """
 
 from __future__ import annotations

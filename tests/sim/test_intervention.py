@@ -101,4 +101,5 @@ def test_a_collection_with_a_watcher_records_who_acted(tmp_path, load_benchmark)
     assert dataset.episodes[0]["takeovers"] >= 1
     json.loads((out / "summary.json").read_text())  # written whole
     table = load_benchmark("intervention_data").describe(out).splitlines()
-    assert table[0].startswith("| watched | novice | 2 |") and table[-1].startswith("| watched | all |")
+    assert table[0].startswith("| watched | novice | 2 |")
+    assert table[-1].startswith("| watched | all |")
