@@ -58,7 +58,7 @@ def takeover(tmp_path_factory, tiny_learn):
     out = tmp_path_factory.mktemp("takeover")
     x, v, taken = _examples()
     meta = train_takeover(x, v, taken, np.array(INPUTS), out, tiny_learn(takeover_steps=600))
-    assert meta["takeover_examples"] == int(taken.sum()) and meta["weighting"] == "hg_dagger"
+    assert meta["takeover_examples"] == int(taken.sum()) and meta["weighting"] == "iwr"
     loaded = TakeoverMotion.load(out)
     assert loaded is not None and list(loaded.inputs) == INPUTS
     return loaded

@@ -109,12 +109,15 @@ class LearnConfig:
     # velocity of the goal-frame positions under the command of the expert who took the
     # leaders over, fitted on a dataset that records interventions (collect --intervene),
     # after the checkpoint is written, with the goal value's members and width,
-    # takeover_steps updates each, its frames weighted by takeover_weighting: "hg_dagger"
-    # (the takeover frames alone) or "iwr" (every frame, the takeover frames weighing as
-    # much as all the others together); and the operators' own, on the other frames. A
-    # dataset without interventions, or 0 steps: none.
+    # takeover_steps updates each, its frames weighted by takeover_weighting: "iwr" (every
+    # frame, the takeover frames weighing as much as all the others together) or
+    # "hg_dagger" (the takeover frames alone); and the operators' own, on the other
+    # frames. A dataset without interventions, or 0 steps: none. "iwr", chosen on fresh
+    # validation frames: its field agreed with the oracle at +0.82 on peg and +0.83 on cup
+    # (across), the takeover frames' alone at +0.40 and +0.60 (about a fifth of the frames
+    # near a goal, a noisier fit; docs/results/interventions.md).
     takeover_steps: int = 3000
-    takeover_weighting: Literal["iwr", "hg_dagger"] = "hg_dagger"
+    takeover_weighting: Literal["iwr", "hg_dagger"] = "iwr"
     # Calibration: Q_min, Q_max at robust quantiles of Q(s, a_data) over the training
     # set; tau at a low quantile of the normalised score over successful trajectories.
     q_low_quantile: float = 0.02

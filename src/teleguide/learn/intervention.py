@@ -14,15 +14,15 @@ second)::
     L_k = sum_t w_t ||f_k(x_t) - v_t / std(v)||^2 / sum_t w_t,   prediction = mean_k f_k
 
 on the goal value's frames (a part within its radius of its goal): the expert's networks
-on the takeover frames alone (``"hg_dagger"``, Kelly et al. 2019), or on every frame with
-the takeover frames weighing together as much as all the others (``"iwr"``, Intervention
-Weighted Regression: Mandlekar et al. 2020); and beside them the operators' networks, the
-same fit on the frames where the operator acted. One frame's command is a poor sample of
-what anyone means to do there (tremor and pace move a peg's tip 18-60 mm/s across on
-peg's frames near the hole, in every direction), but the fitted means are smooth: the
-difference of the two is what the expert does *differently* at that state, where the
-difference to one frame's command is mostly that frame's noise. The critic trains on
-every frame, as before. It is
+on every frame with the takeover frames weighing together as much as all the others
+(``"iwr"``, Intervention Weighted Regression: Mandlekar et al. 2020; where the expert took
+over its command wins, and the operators' frames around fill the field in), or on the
+takeover frames alone (``"hg_dagger"``, Kelly et al. 2019); and beside them the operators'
+networks, the same fit on the frames where the operator acted. One frame's command is a
+poor sample of what anyone means to do there (tremor and pace move a peg's tip 16-60 mm/s
+across near the hole, mostly not toward it), but the fitted mean is smooth: the
+direction (:mod:`teleguide.learn.takeover`) reads the expert's fit, not one frame. The
+critic trains on every frame, as before. It is
 fitted after the checkpoint is written, on the platform's geometry
 (:func:`teleguide.sim.lookahead.fit_takeover`), with a random stream of its own, and saved
 beside it as ``takeover.safetensors``; :class:`teleguide.learn.export.TakeoverMotion` is
