@@ -66,6 +66,30 @@ def test_the_same_seed_gives_the_same_intervention(watched):
     assert again.outcome == episode.outcome
 
 
+def test_only_steps_that_go_down_or_up_are_judged():
+    """The cup's side grasp (the right hand's step 1) slides 12 cm across to the cup: its
+    offset across is the way still to go, and the watcher leaves it be; what it takes over
+    are careful steps that go down, the placing among them."""
+    from teleguide.sim.tasks import get_task
+
+    script = get_task("cup_handover").script()
+    taken = []
+    for seed in (5000, 5001):
+        runs = []
+        run_episode(
+            "cup_handover",
+            "factr",
+            "novice",
+            seed,
+            intervention=InterventionConfig(),
+            setup=runs.append,
+        )
+        taken += [(side, index) for _, side, index in runs[0].watcher.log]
+    assert taken, "the watcher took nothing over"
+    assert ("right", 1) not in taken
+    assert all(script[side][index].speed_scale < 1.0 for side, index in taken)
+
+
 @pytest.mark.parametrize(
     "change", [{"takeover_error": 0.0}, {"approach": -1.0}, {"confirm_s": float("nan")}]
 )

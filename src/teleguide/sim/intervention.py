@@ -10,12 +10,15 @@ command* does at the novice's own states, which teleoperation alone never shows:
 commands of one operator are nearly a function of the state.
 
 The judgement, :meth:`Watcher.judge`: on a careful step of the script (``speed_scale``
-< 1, the insertions and placings), within ``approach`` of the step's end, the horizontal
-offset between where the step puts the tool (its target, from what the watcher sees) and
-where the watcher sees the tool is, low-passed over ``confirm_s``, above
-``takeover_error``. The watcher's misjudgement of where things are is the same for every
-object it sees, so an offset *between* two things it reads to its per-look noise; the
-novice, who aims its own hand at what it sees, carries its misjudgement into the hole.
+< 1, the insertions and placings) that goes down or up (as the watcher sees it when the
+step begins: more of the way to go is vertical than across), within ``approach`` of the
+step's end, the horizontal offset between where the step puts the tool (its target, from
+what the watcher sees) and where the watcher sees the tool is, low-passed over
+``confirm_s``, above ``takeover_error``. A step that slides across (a side grasp, a pull)
+is not judged: its offset across is the way still to go, not an error. The watcher's
+misjudgement of where things are is the same for every object it sees, so an offset
+*between* two things it reads to its per-look noise; the novice, who aims its own hand at
+what it sees, carries its misjudgement into the hole.
 
 While it holds the leaders, the watcher's hands are the ones on them (its own impedance
 and trigger); the novice's eyes keep watching. It hands back when the step it took over
@@ -79,9 +82,12 @@ class Watcher:
         self.hands = make_hands(arms)
         self.acting = False  # whether the watcher holds the leaders now
         self.takeovers = 0
+        self.log: list[tuple[float, str, int]] = []  # (time, side, step) of each takeover
         self._offset = np.zeros(len(SIDES))  # low-passed offsets it sees, m
         self._t_last: float | None = None
         self._step: tuple[int, int] | None = None  # (side, step index) it took over at
+        # Per side, the step it last saw begin, and whether that step goes down or up.
+        self._vertical: list[tuple[tuple[int, bool], bool] | None] = [None] * len(SIDES)
 
     def offsets(self, t: float, novice: list[ArmOperator]) -> np.ndarray:
         """The horizontal offset (m) the watcher sees, per side, between where the novice's
@@ -96,8 +102,13 @@ class Watcher:
             if step.speed_scale >= 1.0 or not step.track or tool is None:
                 continue
             error = step.target(seen) - tool
-            if abs(float(error[2])) < self.config.approach:
-                out[i] = math.hypot(float(error[0]), float(error[1]))
+            across = math.hypot(float(error[0]), float(error[1]))
+            key = (theirs.index, theirs.backing_off)
+            if self._vertical[i] is None or self._vertical[i][0] != key:  # type: ignore[index]
+                self._vertical[i] = (key, abs(float(error[2])) >= across)
+            vertical = self._vertical[i][1]  # type: ignore[index]
+            if vertical and abs(float(error[2])) < self.config.approach:
+                out[i] = across
         return out
 
     def judge(self, t: float, novice: Hands, q_l: np.ndarray) -> Hands:
@@ -128,6 +139,7 @@ class Watcher:
         self.hands.take_hold(q_l)
         self.acting = True
         self.takeovers += 1
+        self.log.append((t, SIDES[side], self._step[1]))
         return self.hands
 
     @staticmethod
