@@ -116,8 +116,13 @@ def test_success_failure_and_discard_make_a_dataset_of_two_that_trains(
     metrics = train(tmp_path / "ds", tmp_path / "model", config, progress=False)
     assert (tmp_path / "model" / "model.safetensors").is_file()
     assert "auroc_q" in metrics
+    # With the default keys it observes what the station records (no object poses).
+    train(tmp_path / "ds", tmp_path / "other", tiny_learn(steps=2), progress=False)
+    saved = json.loads((tmp_path / "other" / "config.json").read_text())
+    assert saved["dataset"]["observation_keys"] == [STATE, CONTACT]
     with pytest.raises(DatasetError, match=r"without object poses, observe observation\.state"):
-        train(tmp_path / "ds", tmp_path / "other", tiny_learn(steps=2), progress=False)
+        keys = (STATE, "observation.environment_state")
+        train(tmp_path / "ds", tmp_path / "named", tiny_learn(steps=2, observation_keys=keys))
 
 
 def test_keys_during_an_episode_mark_the_failure_and_end_it_and_quit_stops(platform, tmp_path):

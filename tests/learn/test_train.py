@@ -11,7 +11,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from teleguide.errors import CheckpointError, ConfigError
+from teleguide.errors import CheckpointError, ConfigError, DatasetError
 from teleguide.learn.cql import CQL
 from teleguide.learn.risk import Risk
 from teleguide.learn.train import train
@@ -255,3 +255,38 @@ def test_cli_train_fits_the_look_ahead_model_when_asked(collected, tmp_path, mon
     main()
     assert "look-ahead model:" in capsys.readouterr().out.splitlines()[-1]
     assert (out / "dynamics.safetensors").is_file() and (out / "dynamics.json").is_file()
+
+
+def _bare_copy(collected, root, keep):
+    """The collected dataset rewritten with only ``keep`` of its features (and the
+    labels, the index columns and the outcomes), as a LeRobot dataset from elsewhere."""
+    from teleguide.data.reader import load_dataset
+    from teleguide.data.schema import INDEX_FEATURES
+    from teleguide.data.writer import DatasetWriter
+
+    source = load_dataset(collected)
+    kept = {k: f for k, f in source.features.items() if k in keep or k.startswith("next.")}
+    kept |= {k: source.features[k] for k in INDEX_FEATURES}
+    writer = DatasetWriter(root, source.fps, kept)
+    for row in source.episodes:
+        frames = source.episode(int(row["episode_index"]))
+        columns = {k: frames[k] for k in kept if k not in INDEX_FEATURES[1:]}
+        record = {k: row[k] for k in ("outcome", "cause", "failure_frame", "skill", "seed")}
+        writer.add_episode(columns, "bimanual teleoperation", record)
+    return root
+
+
+def test_a_dataset_with_only_state_and_action_trains_with_the_defaults(
+    collected, tmp_path, tiny, capsys
+):
+    """Recorded elsewhere: no object poses, no contact torques. The default observation
+    is what the dataset has, and it says so; a key named that it lacks stays an error."""
+    from teleguide.data.schema import ACTION, CONTACT, STATE
+
+    root = _bare_copy(collected, tmp_path / "bare", {STATE, ACTION})
+    train(root, tmp_path / "model", tiny, progress=True)
+    assert "observing observation.state (the dataset has no" in capsys.readouterr().out
+    saved = json.loads((tmp_path / "model" / "config.json").read_text())
+    assert saved["dataset"]["observation_keys"] == [STATE]
+    with pytest.raises(DatasetError, match=r"no feature .*observation\.contact_torque"):
+        train(root, tmp_path / "named", replace(tiny, observation_keys=(STATE, CONTACT)))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import csv
 import importlib.util
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +22,7 @@ from teleguide.data.lerobot import write_json
 from teleguide.data.reader import Dataset, load_dataset
 from teleguide.data.schema import ENVIRONMENT
 from teleguide.data.transitions import Transitions, build_transitions
-from teleguide.errors import ConfigError
+from teleguide.errors import ConfigError, DatasetError
 from teleguide.learn import checkpoint, heldout
 from teleguide.learn.calibration import calibrate
 from teleguide.learn.chunk import train_chunk
@@ -120,7 +120,11 @@ def train(
     labels: Path | str | None = None,
     progress: bool = True,
 ) -> dict:
-    """Train, calibrate, save the checkpoint in ``out_dir`` and return its metrics."""
+    """Train, calibrate, save the checkpoint in ``out_dir`` and return its metrics. With
+    the default observation keys, a dataset that lacks some of them (one recorded
+    elsewhere) trains on those it has, and says so; keys named otherwise must all be
+    there."""
+    config = observing_what_is_there(config, load_dataset(dataset_dir, labels=labels), progress)
     # Saturated tanh heads make denormal floats that slow every update 2-5x; flushing
     # them is processor-wide state, so it is switched back off afterwards.
     torch.set_flush_denormal(True)
@@ -128,6 +132,27 @@ def train(
         return _train(dataset_dir, out_dir, config, labels, progress)
     finally:
         torch.set_flush_denormal(False)
+
+
+def observing_what_is_there(config: LearnConfig, dataset: Dataset, say: bool = True) -> LearnConfig:
+    """``config`` with the default observation keys cut to the features ``dataset`` has
+    (printed when ``say`` and some are missing); any other keys as named. A dataset with
+    none of the defaults is a one-line error naming what it has."""
+    defaults = LearnConfig().observation_keys
+    if config.observation_keys != defaults:
+        return config
+    present = tuple(k for k in defaults if k in dataset.features)
+    if present == defaults:
+        return config
+    if not present:
+        raise DatasetError(
+            f"{dataset.root}: none of the default observation features {list(defaults)}; it "
+            f"has {sorted(dataset.features)} (name them with --observation-keys)"
+        )
+    if say:
+        missing = [k for k in defaults if k not in present]
+        print(f"observing {', '.join(present)} (the dataset has no {', '.join(missing)})")
+    return replace(config, observation_keys=present)
 
 
 LOSS_COLUMNS = [
