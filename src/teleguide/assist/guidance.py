@@ -175,11 +175,11 @@ class GuidanceConfig:
     # its part across only. From what: "none", the expert's command alone, a field like
     # the value's slope; "operators", the operators' fitted mean command at the state
     # (what the expert does differently there); or "command", the operator's own command
-    # of the moment. Chosen on the agreement with the oracle of fresh validation frames:
-    # across, from none, +0.43 on peg and +0.63 on cup; from the operators' mean -0.31
-    # and +0.21 (it compares the expert's fine corrections with the operators' transit);
-    # from the command of the moment +0.02 and 0.00 (one frame's tremor and pace);
-    # docs/results/directions.md.
+    # of the moment. Chosen on the agreement with the oracle of fresh validation frames,
+    # across, with the takeover frames' fit alone: from none +0.40 on peg and +0.60 on
+    # cup; from the operators' mean -0.30 and +0.19 (it compares the expert's fine
+    # corrections with the operators' transit); from the command of the moment -0.02 and
+    # +0.02 (one frame's tremor and pace); docs/results/interventions.md.
     takeover_vertical: bool = False
     takeover_reference: TakeoverReference = "none"
 
