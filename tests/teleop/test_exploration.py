@@ -96,9 +96,11 @@ def test_a_collection_keeps_one_exploration_level(tmp_path):
 
 
 def test_the_exploration_stream_leaves_the_earlier_ones_unchanged():
-    # Episodes collected before the exploration stream existed must replay the same.
+    # Episodes collected before the exploration stream existed must replay the same, and
+    # so must those from before the watcher's streams (an intervention's), added after it.
     before = np.random.SeedSequence(1234).spawn(5)
     for (name, rng), old in zip(episode_rngs(1234).items(), before, strict=False):
         assert name != "explore"
         np.testing.assert_array_equal(rng.random(4), np.random.default_rng(old).random(4))
-    assert list(episode_rngs(1234))[-1] == "explore"
+    names = list(episode_rngs(1234))
+    assert names[5] == "explore" and all(n.startswith("watcher") for n in names[6:])
