@@ -137,12 +137,13 @@ def _takeover(inputs: list[int], members: int, hidden: int = 64) -> TakeoverMoti
     rng = np.random.default_rng(3)
     n = len(inputs)
     w = {"x_mean": np.zeros(n), "x_std": np.full(n, 0.01), "velocity_std": np.full(n, 0.01)}
-    for m in range(members):
-        for i, (n_in, n_out) in zip(
-            (0, 2, 4), ((n, hidden), (hidden, hidden), (hidden, n)), strict=True
-        ):
-            w[f"net{m}.{i}.weight"] = rng.normal(size=(n_out, n_in)) / np.sqrt(n_in)
-            w[f"net{m}.{i}.bias"] = np.zeros(n_out)
+    for prefix in ("net", "operators"):  # the expert's fit and the operators'
+        for m in range(members):
+            for i, (n_in, n_out) in zip(
+                (0, 2, 4), ((n, hidden), (hidden, hidden), (hidden, n)), strict=True
+            ):
+                w[f"{prefix}{m}.{i}.weight"] = rng.normal(size=(n_out, n_in)) / np.sqrt(n_in)
+                w[f"{prefix}{m}.{i}.bias"] = np.zeros(n_out)
     return TakeoverMotion(w, inputs)
 
 
