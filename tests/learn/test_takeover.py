@@ -165,3 +165,11 @@ def test_train_fits_the_takeover_model_on_a_watched_collection(tmp_path, tiny_le
     assert (copy / "takeover.safetensors").read_bytes() == (
         model_dir / "takeover.safetensors"
     ).read_bytes()
+
+
+def test_the_latency_benchmark_runs_every_direction(load_benchmark, capsys):
+    """A few calls of each policy tick, the intervention direction's among them (its
+    synthetic takeover model once lacked the operators' networks); no timing is judged."""
+    load_benchmark("assist_latency").main(calls=5)
+    out = capsys.readouterr().out
+    assert "policy tick p99, the intervention direction:" in out
