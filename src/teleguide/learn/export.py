@@ -227,62 +227,6 @@ class GoalValue:
         return np.add.reduce(_sigmoid(logit), axis=0) / self._members
 
 
-class GoalDynamics:
-    """The look-ahead model (:mod:`teleguide.learn.dynamics`): where the goal value's
-    inputs will be ``frames`` frames (``seconds``) on, from where they are ``x`` and where
-    the commanded tool motion would carry them rigidly ``delta`` (NumPy, batch first)."""
-
-    def __init__(
-        self, weights: dict[str, np.ndarray], inputs: Sequence[int], frames: int, seconds: float
-    ) -> None:
-        w = {k: np.asarray(v, dtype=np.float64) for k, v in weights.items()}
-        self.inputs = np.asarray(inputs, dtype=np.intp)
-        self.frames, self.seconds = int(frames), float(seconds)
-        members = sorted({k.split(".")[0] for k in w if k.startswith("net")})
-        n = len(self.inputs)
-        if not members or w[f"{members[0]}.0.weight"].shape[1] != 2 * n:
-            raise CheckpointError(
-                f"look-ahead model reads {2 * n} inputs; its {len(members)} networks' first "
-                "layers take another number"
-            )
-        self._members = len(members)
-        self._x_mean, self._x_std = w["x_mean"], w["x_std"]
-        self._d_std, self._r_std = w["delta_std"], w["residual_std"]
-        self._first = np.concatenate([w[f"{m}.0.weight"].T for m in members], axis=1)
-        self._first_b = np.concatenate([w[f"{m}.0.bias"] for m in members])
-        self._second = np.stack([w[f"{m}.2.weight"].T for m in members])
-        self._second_b = np.stack([w[f"{m}.2.bias"][None] for m in members])
-        self._out = np.stack([w[f"{m}.4.weight"].T for m in members])  # (members, hidden, n)
-        self._out_b = np.stack([w[f"{m}.4.bias"][None] for m in members])
-
-    @classmethod
-    def load(cls, directory: Path | str) -> GoalDynamics | None:
-        """The look-ahead model saved in a checkpoint directory, or None where it has none."""
-        return _load_beside(
-            Path(directory),
-            DYNAMICS_FILE,
-            DYNAMICS_META,
-            "a look-ahead model",
-            lambda w, meta: cls(w, meta["inputs"], meta["frames"], meta["seconds"]),
-        )
-
-    def predict(self, x: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The members' mean predicted change of the inputs (B, inputs: the rigid motion
-        ``delta`` plus what contact and slip change) and their spread (B,: the RMS over
-        members of their distance from that mean, metres), for current inputs ``x`` and
-        rigid motions ``delta`` (B, inputs)."""
-        x = np.asarray(x, dtype=np.float64)
-        delta = np.asarray(delta, dtype=np.float64)
-        z = np.concatenate([(x - self._x_mean) / self._x_std, delta / self._d_std], axis=1)
-        z1 = z @ self._first + self._first_b
-        h = (z1 * _sigmoid(z1)).reshape(len(z), self._members, -1).transpose(1, 0, 2)
-        z2 = np.matmul(h, self._second) + self._second_b
-        residual = (np.matmul(z2 * _sigmoid(z2), self._out) + self._out_b) * self._r_std
-        mean = residual.mean(axis=0)  # (B, inputs)
-        spread = np.sqrt(np.square(residual - mean).sum(axis=2).mean(axis=0))
-        return delta + mean, spread
-
-
 class _Ensemble:
     """Members of one MLP shape side by side, each ``x -> SiLU -> SiLU -> out``, named
     ``<prefix><k>.<layer>`` in the weights."""
@@ -303,12 +247,56 @@ class _Ensemble:
         self._out = np.stack([w[f"{m}.4.weight"].T for m in members])  # (members, hidden, n)
         self._out_b = np.stack([w[f"{m}.4.bias"][None] for m in members])
 
-    def mean(self, z: np.ndarray) -> np.ndarray:
-        """The members' mean output at inputs ``z`` (B, width)."""
+    def outputs(self, z: np.ndarray) -> np.ndarray:
+        """Every member's output at inputs ``z`` (B, width): (members, B, out)."""
         z1 = z @ self._first + self._first_b
         h = (z1 * _sigmoid(z1)).reshape(len(z), self.members, -1).transpose(1, 0, 2)
         z2 = np.matmul(h, self._second) + self._second_b
-        return (np.matmul(z2 * _sigmoid(z2), self._out) + self._out_b).mean(axis=0)
+        return np.matmul(z2 * _sigmoid(z2), self._out) + self._out_b
+
+    def mean(self, z: np.ndarray) -> np.ndarray:
+        """The members' mean output at inputs ``z`` (B, width)."""
+        return self.outputs(z).mean(axis=0)
+
+
+class GoalDynamics:
+    """The look-ahead model (:mod:`teleguide.learn.dynamics`): where the goal value's
+    inputs will be ``frames`` frames (``seconds``) on, from where they are ``x`` and where
+    the commanded tool motion would carry them rigidly ``delta`` (NumPy, batch first)."""
+
+    def __init__(
+        self, weights: dict[str, np.ndarray], inputs: Sequence[int], frames: int, seconds: float
+    ) -> None:
+        w = {k: np.asarray(v, dtype=np.float64) for k, v in weights.items()}
+        self.inputs = np.asarray(inputs, dtype=np.intp)
+        self.frames, self.seconds = int(frames), float(seconds)
+        self._nets = _Ensemble(w, "net", 2 * len(self.inputs), "look-ahead model")
+        self._x_mean, self._x_std = w["x_mean"], w["x_std"]
+        self._d_std, self._r_std = w["delta_std"], w["residual_std"]
+
+    @classmethod
+    def load(cls, directory: Path | str) -> GoalDynamics | None:
+        """The look-ahead model saved in a checkpoint directory, or None where it has none."""
+        return _load_beside(
+            Path(directory),
+            DYNAMICS_FILE,
+            DYNAMICS_META,
+            "a look-ahead model",
+            lambda w, meta: cls(w, meta["inputs"], meta["frames"], meta["seconds"]),
+        )
+
+    def predict(self, x: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The members' mean predicted change of the inputs (B, inputs: the rigid motion
+        ``delta`` plus what contact and slip change) and their spread (B,: the RMS over
+        members of their distance from that mean, metres), for current inputs ``x`` and
+        rigid motions ``delta`` (B, inputs)."""
+        x = np.asarray(x, dtype=np.float64)
+        delta = np.asarray(delta, dtype=np.float64)
+        z = np.concatenate([(x - self._x_mean) / self._x_std, delta / self._d_std], axis=1)
+        residual = self._nets.outputs(z) * self._r_std
+        mean = residual.mean(axis=0)  # (B, inputs)
+        spread = np.sqrt(np.square(residual - mean).sum(axis=2).mean(axis=0))
+        return delta + mean, spread
 
 
 class TakeoverMotion:

@@ -29,7 +29,6 @@ where the leaders are.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,31 +62,29 @@ class InterventionConfig:
 
 
 class Watcher:
-    """The watching person: its own two arms (following the same script, seeing through
-    their own perception) and hands for the leaders, and the rule that hands the leaders
-    from one person to the other. ``make_hands`` builds its hands from its arms."""
+    """The watching person: its own two hands for the leaders (their arms following the
+    same script, seeing through their own perception), and the rule that hands the
+    leaders from one person to the other."""
 
-    def __init__(
-        self,
-        config: InterventionConfig,
-        arms: list[ArmOperator],
-        make_hands: Callable[[list[ArmOperator]], Hands],
-    ) -> None:
+    def __init__(self, config: InterventionConfig, hands: Hands) -> None:
+        arms = hands.arms
         if [a.side for a in arms] != list(SIDES):
             raise ValueError(f"a watcher has one arm per side {list(SIDES)}")
         if any(a.p.skill != config.watcher for a in arms):
             raise ValueError(f"the watcher's arms must be of skill {config.watcher}")
         self.config = config
         self.arms = arms
-        self.hands = make_hands(arms)
+        self.hands = hands
         self.acting = False  # whether the watcher holds the leaders now
         self.takeovers = 0
         self.log: list[tuple[float, str, int]] = []  # (time, side, step) of each takeover
         self._offset = np.zeros(len(SIDES))  # low-passed offsets it sees, m
         self._t_last: float | None = None
         self._step: tuple[int, int] | None = None  # (side, step index) it took over at
-        # Per side, the step it last saw begin, and whether that step goes down or up.
-        self._vertical: list[tuple[tuple[int, bool], bool] | None] = [None] * len(SIDES)
+        # Per side, the step it last saw begin (index, backing off) and whether that step
+        # goes down or up.
+        self._seen_step: list[tuple[int, bool] | None] = [None] * len(SIDES)
+        self._vertical = [False] * len(SIDES)
 
     def offsets(self, t: float, novice: list[ArmOperator]) -> np.ndarray:
         """The horizontal offset (m) the watcher sees, per side, between where the novice's
@@ -103,11 +100,11 @@ class Watcher:
                 continue
             error = step.target(seen) - tool
             across = math.hypot(float(error[0]), float(error[1]))
-            key = (theirs.index, theirs.backing_off)
-            if self._vertical[i] is None or self._vertical[i][0] != key:  # type: ignore[index]
-                self._vertical[i] = (key, abs(float(error[2])) >= across)
-            vertical = self._vertical[i][1]  # type: ignore[index]
-            if vertical and abs(float(error[2])) < self.config.approach:
+            step_key = (theirs.index, theirs.backing_off)
+            if self._seen_step[i] != step_key:  # a step begins: which way does it go?
+                self._seen_step[i] = step_key
+                self._vertical[i] = abs(float(error[2])) >= across
+            if self._vertical[i] and abs(float(error[2])) < self.config.approach:
                 out[i] = across
         return out
 

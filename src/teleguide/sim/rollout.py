@@ -145,6 +145,7 @@ class EpisodeRun:
             self.session.method = Exploring(self.session.method, config, rngs["explore"])
         kin = ArmKinematics(scene.follower)
         self.hands = self._hands(self.params, [rngs[s] for s in SIDES], kin)
+        self.novice = self.hands  # the operator's own hands, whoever holds the leaders
         # A second person who may take the leaders over (collection only).
         self.watcher: Watcher | None = None
         if intervention is not None:
@@ -153,9 +154,7 @@ class EpisodeRun:
             seed_of = int(rngs["watcher"].integers(2**31))
             watching = sample_operator(intervention.watcher, seed_of)
             streams = [rngs[f"watcher_{s}"] for s in SIDES]
-            arms = self._hands(watching, streams, kin).arms
-            self.watcher = Watcher(intervention, arms, lambda a: self._hands_of(a, watching))
-        self.novice = self.hands  # the operator's own hands, whoever holds the leaders
+            self.watcher = Watcher(intervention, self._hands(watching, streams, kin))
         self.intervening: list[bool] = []  # per policy frame, whether the watcher acted
         self.monitor = Monitor(task, platform.model, scene, limits, time_limit)
         self.observe_every = max(1, round(OBSERVE_PERIOD / platform.dt))
@@ -178,7 +177,8 @@ class EpisodeRun:
     def _hands(
         self, params: OperatorParams, rngs: list[np.random.Generator], kin: ArmKinematics
     ) -> Hands:
-        """One person's two hands, following the task's script through their own eyes."""
+        """One person's two hands, following the task's script through their own eyes,
+        with ``params``' impedance on the leaders where there are leaders."""
         platform = self.platform
         progress: dict[str, int] = {}  # script progress, shared by the two hands
         script = self.task.script()
@@ -196,10 +196,6 @@ class EpisodeRun:
             )
             for s, rng in zip(SIDES, rngs, strict=True)
         ]
-        return self._hands_of(arms, params)
-
-    def _hands_of(self, arms: list[ArmOperator], params: OperatorParams) -> Hands:
-        """Hands for ``arms``, with ``params``' impedance on the leaders where there are."""
         impedance = (
             HandImpedance.on_leaders(self.platform, [params] * len(SIDES))
             if self.spec.has_leader
@@ -213,7 +209,7 @@ class EpisodeRun:
         platform = self.platform
         if self.ticks % self.observe_every == 0:
             seen = self.task.objects(platform.model, platform.data)
-            people = [self.hands.arms] if self.watcher is None else [self.novice.arms]
+            people = [self.novice.arms]  # the operator's eyes, whoever holds the leaders
             if self.watcher is not None:
                 people.append(self.watcher.arms)
             for arms in people:
