@@ -5,7 +5,10 @@ Markdown table.
     python benchmarks/warning_table.py runs/models/peg_insert runs/models/cup_handover
     python benchmarks/warning_table.py runs/models/* --scores combined combined_uncertain
 
-References are named ``ref:time_alone`` and ``ref:logistic``.
+References are named ``ref:time_alone`` and ``ref:logistic``. A model trained with
+``--folds`` has a last row, ``cv``: its configured risk over every episode, each scored by
+the critic of the fold that held it out (``metrics.json``'s ``cross_validated``; no frame
+AUROC there).
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ def table(models: list[Path], only: list[str] | None = None) -> str:
         m = json.loads(path.read_text())
         scores = {**m["risks"], **{f"ref:{k}": v for k, v in m["references"].items()}}
         for name in only or list(scores):
+            if name == "cv":
+                continue  # the cross-validated row, below
             if name not in scores:
                 raise SystemExit(f"error: {path} has no score {name!r}; it has {sorted(scores)}")
             entry = scores[name]
@@ -49,6 +54,13 @@ def table(models: list[Path], only: list[str] | None = None) -> str:
             lines.append(
                 f"| {model.name} | {m['heldout_episodes']} / {m['heldout_failures']} "
                 f"| {name}{star} | {cells} |"
+            )
+        pooled = m.get("cross_validated")
+        if pooled is not None and (only is None or "cv" in only):
+            cells = " | ".join(_cell(pooled.get(key), digits) for key, _, digits in METRICS)
+            lines.append(
+                f"| {model.name} | {pooled['episodes']} / {pooled['failures']} "
+                f"| cv: {pooled['risk']}, {pooled['folds']} folds | {cells} |"
             )
     return "\n".join(lines)
 

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import shutil
 import sys
 from pathlib import Path
 
 import mujoco
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from teleguide.sim.collect import CollectConfig, collect
@@ -102,6 +105,71 @@ def tiny_model(collected, tmp_path_factory):
     config = tiny_learn_config(steps=30, save_every=30)
     train(collected, out, config, progress=False)
     return out
+
+
+def lerobot_style(root, lengths, state_key="observation.state", action_key="action"):
+    """A LeRobot v3 dataset as another lab records it: random state and action of
+    ``lengths`` frames per episode, all episodes in one file, a video feature, no
+    outcomes (a labels file gives them); returns its state and action arrays."""
+    (root / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
+    (root / "data" / "chunk-000").mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    n = sum(lengths)
+    episode = np.repeat(np.arange(len(lengths)), lengths)
+    frame = np.concatenate([np.arange(k) for k in lengths])
+    state = rng.normal(size=(n, 4)).astype(np.float32)
+    action = rng.normal(size=(n, 2)).astype(np.float32)
+    table = pa.table(
+        {
+            state_key: pa.array(list(state), pa.list_(pa.float32())),
+            action_key: pa.array(list(action), pa.list_(pa.float32())),
+            "timestamp": pa.array(frame / 10.0, pa.float32()),
+            "frame_index": pa.array(frame, pa.int64()),
+            "episode_index": pa.array(episode, pa.int64()),
+            "index": pa.array(np.arange(n), pa.int64()),
+            "task_index": pa.array(np.zeros(n, np.int64)),
+        }
+    )
+    pq.write_table(table, root / "data" / "chunk-000" / "file-000.parquet")
+    starts = np.cumsum([0, *lengths])
+    pq.write_table(
+        pa.table(
+            {
+                "episode_index": list(range(len(lengths))),
+                "tasks": [["fold the towel"]] * len(lengths),
+                "length": lengths,
+                "data/chunk_index": [0] * len(lengths),
+                "data/file_index": [0] * len(lengths),
+                "dataset_from_index": starts[:-1].tolist(),
+                "dataset_to_index": starts[1:].tolist(),
+            }
+        ),
+        root / "meta" / "episodes" / "chunk-000" / "file-000.parquet",
+    )
+    pq.write_table(
+        pa.table({"task_index": [0], "__index_level_0__": ["fold the towel"]}),
+        root / "meta" / "tasks.parquet",
+    )
+    scalar = {"shape": [1], "names": None}
+    info = {
+        "codebase_version": "v3.0",
+        "fps": 10,
+        "total_episodes": len(lengths),
+        "total_frames": n,
+        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+        "features": {
+            state_key: {"dtype": "float32", "shape": [4], "names": None},
+            action_key: {"dtype": "float32", "shape": [2], "names": None},
+            "timestamp": {"dtype": "float32", **scalar},
+            **{
+                k: {"dtype": "int64", **scalar}
+                for k in ("frame_index", "episode_index", "index", "task_index")
+            },
+            "observation.images.top": {"dtype": "video", "shape": [3, 8, 8], "names": None},
+        },
+    }
+    (root / "meta" / "info.json").write_text(json.dumps(info))
+    return state, action
 
 
 EXAMPLES = Path(__file__).parents[1] / "examples"

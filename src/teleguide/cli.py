@@ -35,7 +35,7 @@ if TYPE_CHECKING:
         StationConfig, Robot, Teleoperator, Mapping[str, JointCoupling], GravityCompensation
     ]
 
-EXIT_REFUSED = 2
+EXIT_REFUSED = 2  # as argparse (and tyro) exit on a bad command line
 # What train and score print of metrics.json.
 SUMMARY_KEYS = (
     "auroc_q",
@@ -47,7 +47,17 @@ SUMMARY_KEYS = (
     "lead_time_median_s",
     "false_alarm_rate",
     "heldout_episodes",
-)  # as argparse (and tyro) exit on a bad command line
+)
+# What train and score print of its cross_validated block (each with its interval).
+CROSS_VALIDATED_KEYS = (
+    "time_matched_auroc",
+    "early_auroc_0_5s",
+    "early_auroc_1s",
+    "lead_time_median_s",
+    "false_alarm_rate",
+    "logistic_auroc",
+    "difference_to_logistic",
+)
 
 Whole = tyro.conf.arg(name="")  # a config's fields as top-level flags
 
@@ -403,7 +413,7 @@ def train(
     from teleguide.learn.train import train as run
 
     metrics = run(dataset, out, config, labels=labels)
-    print(dumps({k: metrics[k] for k in SUMMARY_KEYS}, indent=2))
+    _print_summary(metrics)
     if config.takeover_steps > 0 and INTERVENTION in load_dataset(dataset, labels).features:
         from teleguide.sim.lookahead import fit_takeover
 
@@ -420,6 +430,21 @@ def train(
             f"look-ahead model: {meta['examples']} chunks, variance left by the rigid motion "
             f"{meta['unexplained_rigid']:.3f}, by the fitted model {meta['unexplained_fitted']:.3f}"
         )
+
+
+def _print_summary(metrics: dict) -> None:
+    """The summary of ``metrics.json``; with folds, the pooled figures and intervals."""
+    print(dumps({k: metrics[k] for k in SUMMARY_KEYS}, indent=2))
+    pooled = metrics.get("cross_validated")
+    if pooled is None:
+        return
+    print(
+        f"cross-validated over {pooled['episodes']} episodes ({pooled['failures']} failed), "
+        f"{pooled['folds']} folds, risk {pooled['risk']}:"
+    )
+    for name in CROSS_VALIDATED_KEYS:
+        low, high = pooled[f"{name}_interval"]
+        print(f"  {name}: {pooled[name]:.3f} [{low:.3f}, {high:.3f}]")
 
 
 def score(
@@ -444,7 +469,7 @@ def score(
     target = out or model / f"metrics_{name}.json"
     text = dumps(metrics, indent=2) + "\n"  # missing values as null, as metrics.json
     write_atomic(target, lambda tmp: tmp.write_text(text))
-    print(dumps({k: metrics[k] for k in SUMMARY_KEYS}, indent=2))
+    _print_summary(metrics)
     print(f"wrote {target}")
 
 

@@ -10,77 +10,16 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from conftest import lerobot_style
 from teleguide.data.inspect import verify_dataset
 from teleguide.data.reader import load_dataset
 from teleguide.data.transitions import build_transitions
 from teleguide.errors import DatasetError
 
 
-def _lerobot_style(root, lengths, state_key="observation.state", action_key="action"):
-    (root / "meta" / "episodes" / "chunk-000").mkdir(parents=True)
-    (root / "data" / "chunk-000").mkdir(parents=True)
-    rng = np.random.default_rng(0)
-    n = sum(lengths)
-    episode = np.repeat(np.arange(len(lengths)), lengths)
-    frame = np.concatenate([np.arange(k) for k in lengths])
-    state = rng.normal(size=(n, 4)).astype(np.float32)
-    action = rng.normal(size=(n, 2)).astype(np.float32)
-    table = pa.table(
-        {
-            state_key: pa.array(list(state), pa.list_(pa.float32())),
-            action_key: pa.array(list(action), pa.list_(pa.float32())),
-            "timestamp": pa.array(frame / 10.0, pa.float32()),
-            "frame_index": pa.array(frame, pa.int64()),
-            "episode_index": pa.array(episode, pa.int64()),
-            "index": pa.array(np.arange(n), pa.int64()),
-            "task_index": pa.array(np.zeros(n, np.int64)),
-        }
-    )
-    pq.write_table(table, root / "data" / "chunk-000" / "file-000.parquet")
-    starts = np.cumsum([0, *lengths])
-    pq.write_table(
-        pa.table(
-            {
-                "episode_index": list(range(len(lengths))),
-                "tasks": [["fold the towel"]] * len(lengths),
-                "length": lengths,
-                "data/chunk_index": [0] * len(lengths),
-                "data/file_index": [0] * len(lengths),
-                "dataset_from_index": starts[:-1].tolist(),
-                "dataset_to_index": starts[1:].tolist(),
-            }
-        ),
-        root / "meta" / "episodes" / "chunk-000" / "file-000.parquet",
-    )
-    pq.write_table(
-        pa.table({"task_index": [0], "__index_level_0__": ["fold the towel"]}),
-        root / "meta" / "tasks.parquet",
-    )
-    scalar = {"shape": [1], "names": None}
-    info = {
-        "codebase_version": "v3.0",
-        "fps": 10,
-        "total_episodes": len(lengths),
-        "total_frames": n,
-        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
-        "features": {
-            state_key: {"dtype": "float32", "shape": [4], "names": None},
-            action_key: {"dtype": "float32", "shape": [2], "names": None},
-            "timestamp": {"dtype": "float32", **scalar},
-            **{
-                k: {"dtype": "int64", **scalar}
-                for k in ("frame_index", "episode_index", "index", "task_index")
-            },
-            "observation.images.top": {"dtype": "video", "shape": [3, 8, 8], "names": None},
-        },
-    }
-    (root / "meta" / "info.json").write_text(json.dumps(info))
-    return state, action
-
-
 def test_a_lerobot_dataset_trains_with_a_labels_file(tmp_path):
     root = tmp_path / "towel"
-    state, action = _lerobot_style(root, [5, 3, 4])
+    state, action = lerobot_style(root, [5, 3, 4])
     labels = tmp_path / "labels.json"
     labels.write_text(
         json.dumps(
@@ -113,7 +52,7 @@ def _episodes_json(tmp_path):
 
 def test_transitions_from_an_episodes_labels_json(tmp_path):
     root = tmp_path / "towel"
-    state, _ = _lerobot_style(root, [5, 3, 4])
+    state, _ = lerobot_style(root, [5, 3, 4])
     dataset = load_dataset(root, labels=_episodes_json(tmp_path))
     t = build_transitions(dataset, horizon=1, observation_keys=("observation.state",))
     np.testing.assert_array_equal(t.observations, state)
@@ -145,7 +84,7 @@ def _unlisted(table: pa.Table) -> pa.Table:
 )
 def test_verify_reads_a_file_of_several_episodes(tmp_path, change, message):
     root = tmp_path / "towel"
-    _lerobot_style(root, [5, 3, 4])
+    lerobot_style(root, [5, 3, 4])
     labels = _episodes_json(tmp_path)
     summary = verify_dataset(root, labels=labels)
     assert (summary["files"], summary["data_files"], summary["frames"]) == (4, 1, 12)
@@ -162,7 +101,7 @@ def test_training_runs_on_a_dataset_recorded_elsewhere(tmp_path, tiny_learn):
 
     root = tmp_path / "towel"
     lengths = [40, 36, 30, 44, 32, 40, 36, 48, 40, 44]
-    _lerobot_style(root, lengths, state_key="observation.qpos", action_key="action.joints")
+    lerobot_style(root, lengths, state_key="observation.qpos", action_key="action.joints")
     labels = tmp_path / "labels.json"
     entries = {str(i): {"success": i % 3 != 0, "failure_frame": None} for i in range(10)}
     labels.write_text(json.dumps({"episodes": entries}))

@@ -26,6 +26,20 @@ def test_the_leads_by_cause_count_every_held_out_episode(load_benchmark, tiny_mo
         assert sum(alarms) / len(alarms) == metrics["false_alarm_rate"]
 
 
+def _held(risks, threshold, reference, frames):
+    import numpy as np
+
+    from teleguide.learn.folds import HeldOutRisks
+
+    n = len(frames)
+    return HeldOutRisks(
+        list(range(n)),
+        frames,
+        {"chosen": risks, "time_alone": reference, "logistic": reference},
+        {k: np.full(n, threshold) for k in ("chosen", "time_alone", "logistic")},
+    )
+
+
 def test_the_bootstrap_of_a_perfect_warning_meets_every_target_in_every_draw(load_benchmark):
     """Failures whose risk rises 2 s before their failure frame, successes that stay low,
     a reference that is time alone: AUROC 1 against 0.5, a 2 s lead and no false alarm,
@@ -38,12 +52,11 @@ def test_the_bootstrap_of_a_perfect_warning_meets_every_target_in_every_draw(loa
     successes = [np.zeros(n) for _ in range(5)]
     frames = [150, 170, 190] + [None] * 5
     reference = [ramp.copy() for _ in frames]
-    out = load_benchmark("warning_intervals").bootstrap(
-        failed + successes, 0.5, reference, frames, fps, horizon=25
-    )
+    held = _held(failed + successes, 0.5, reference, frames)
+    out = load_benchmark("warning_intervals").intervals(held, horizon=25, fps=fps)
     assert out["time_matched_auroc"] == (1.0, 1.0, 1.0)
     assert out["logistic_auroc"] == (0.5, 0.5, 0.5)
-    assert out["lead_s"][0] == 2.0 and out["false_alarms"] == (0.0, 0.0, 0.0)
+    assert out["lead_time_median_s"][0] == 2.0 and out["false_alarm_rate"] == (0.0, 0.0, 0.0)
     assert out["meets_all"][0] == 1.0
 
 
@@ -72,4 +85,6 @@ def test_the_bootstrap_refuses_a_split_without_both_outcomes(load_benchmark):
 
     risks = [np.zeros(50) for _ in range(3)]
     with pytest.raises(ValueError, match="needs failed and successful episodes"):
-        load_benchmark("warning_intervals").bootstrap(risks, 0.5, risks, [None] * 3, 25.0, 25)
+        load_benchmark("warning_intervals").intervals(
+            _held(risks, 0.5, risks, [None] * 3), horizon=25, fps=25.0
+        )

@@ -127,7 +127,13 @@ def resume_settings(config: LearnConfig) -> dict:
     it runs, how often it logs and saves, and where."""
     settings = json.loads(json.dumps(asdict(config)))  # as state.json gives them back
     # How long, how often, where, and how the held-out episodes are scored after training.
-    metrics_only = ("risk", "risk_uncertainty", "risk_smoothing_s", "false_alarm_target")
+    metrics_only = (
+        "risk",
+        "risk_uncertainty",
+        "risk_smoothing_s",
+        "false_alarm_target",
+        "folds",
+    )
     after_loop = ("chunk_frames", "chunk_candidates", "chunk_steps", "chunk_lr")
     goal_value = (
         "goal_value_steps",

@@ -143,6 +143,11 @@ class LearnConfig:
     # "validation": leave the held-out episodes out altogether and score on a seeded split
     # of the training episodes, for choosing settings without looking at the held-out ones.
     split: Literal["heldout", "validation"] = "heldout"
+    # Cross-validated warning figures (teleguide.learn.folds): with K > 1, K more critics,
+    # each trained without one fold of the episodes (stratified by outcome and skill), score
+    # their fold; metrics.json gains the pooled figures over every episode with bootstrap
+    # intervals ("cross_validated"). The checkpoint itself is the single split's, as with 1.
+    folds: int = 1
     # Data: the features that make the observation (side by side, in this order) and the
     # action. A dataset recorded elsewhere may have no environment state: then
     # ``--observation-keys observation.state``.
@@ -202,6 +207,12 @@ class LearnConfig:
         need(0.0 <= self.false_alarm_target < 1.0, "false_alarm_target", "in [0, 1)")
         need(0.0 <= self.calibration_fraction < 1.0, "calibration_fraction", "in [0, 1)")
         need(self.split in ("heldout", "validation"), "split", "heldout or validation")
+        need(self.folds >= 1, "folds", ">= 1 (1: the single held-out split alone)")
+        need(
+            self.folds == 1 or self.split == "heldout",
+            "folds",
+            "1 with split 'validation' (the folds hold out every episode, the held-out ones too)",
+        )
         need(self.actor_objective in ("q", "awr"), "actor_objective", "q or awr")
         need(self.awr_temperature > 0, "awr_temperature", "> 0")
         need(self.awr_max_weight >= 1, "awr_max_weight", ">= 1")

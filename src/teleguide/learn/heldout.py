@@ -20,6 +20,7 @@ from teleguide.data.reader import Dataset
 from teleguide.data.transitions import Transitions
 from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import LearnConfig
+from teleguide.learn.folds import HeldOutRisks
 from teleguide.learn.metrics import (
     frame_auroc,
     plot_scores,
@@ -159,22 +160,26 @@ def evaluate(
     held: Transitions,
     config: LearnConfig,
     out: Path | None = None,
-) -> tuple[dict, Risk]:
+) -> tuple[dict, Risk, HeldOutRisks]:
     """Held-out warning quality of every risk and reference; returns ``metrics.json``'s
-    content and the configured risk, with its threshold. ``train`` is what the critic
-    trained on (the logistic reference trains on it too); every risk's combination and
-    threshold are fitted on ``fit`` (the calibration episodes, or ``train``)."""
+    content, the configured risk with its threshold, and the held-out risks of it and of
+    both references (what cross-validation pools). ``train`` is what the critic trained
+    on (the logistic reference trains on it too); every risk's combination and threshold
+    are fitted on ``fit`` (the calibration episodes, or ``train``)."""
     fps, horizon = dataset.fps, config.horizon
     frames = failure_frames(dataset, held)
     fit_scores, held_scores = scores(model, fit), scores(model, held)
     fit_success = [bool(r[0] > 0) for r in per_episode(fit, fit.rewards)]
 
-    def quality(fit_raw: np.ndarray, held_raw: np.ndarray, smoothing: Risk):
+    held_risks: dict[str, tuple[list[np.ndarray], float]] = {}
+
+    def quality(fit_raw: np.ndarray, held_raw: np.ndarray, smoothing: Risk, name: str):
         """Smooth both, set the threshold on the fitting successes, score held-out."""
         fit_risk = [smoothing.smooth(r, fps) for r in per_episode(fit, fit_raw)]
         held_risk = [smoothing.smooth(r, fps) for r in per_episode(held, held_raw)]
         wins = [r for r, ok in zip(fit_risk, fit_success, strict=True) if ok]
         threshold = threshold_for_false_alarms(wins, config.false_alarm_target, fps)
+        held_risks[name] = held_risk, threshold
         return warning_quality(held_risk, frames, threshold, horizon, fps), threshold
 
     # The combination needs frames of both kinds; a small dataset's calibration
@@ -188,7 +193,7 @@ def evaluate(
     def score_risk(name: str, risk: Risk) -> None:
         fit_raw = risk.raw(*risk_inputs(risk, fit_scores, calibration))
         held_raw = risk.raw(*risk_inputs(risk, held_scores, calibration))
-        q, threshold = quality(fit_raw, held_raw, risk)
+        q, threshold = quality(fit_raw, held_raw, risk, name)
         qualities[name], fitted[name] = q, replace(risk, threshold=threshold)
 
     for name, risk in risks.items():
@@ -201,8 +206,12 @@ def evaluate(
             score_risk(name.replace("aux", "either"), replace(risk, name="either", weights=scales))
     smoothing = risks["q"]
     references = {
-        "time_alone": quality(fit.frame_index / fps, held.frame_index / fps, smoothing)[0],
-        "logistic": quality(*logistic_reference(train, fit, held, config.seed), smoothing)[0],
+        "time_alone": quality(
+            fit.frame_index / fps, held.frame_index / fps, smoothing, "ref:time_alone"
+        )[0],
+        "logistic": quality(
+            *logistic_reference(train, fit, held, config.seed), smoothing, "ref:logistic"
+        )[0],
     }
     chosen_name = chosen_risk(config)
     chosen = qualities[chosen_name]
@@ -227,4 +236,11 @@ def evaluate(
     if out is not None:
         q_norm = per_episode(held, held_q)
         plot_scores(q_norm, frames, calibration.tau, fps, out / "scores.png")
-    return metrics, fitted[chosen_name]
+    sources = {"chosen": chosen_name, "time_alone": "ref:time_alone", "logistic": "ref:logistic"}
+    predictions = HeldOutRisks(
+        episodes=[int(e) for e in np.unique(held.episode_index)],
+        failure_frames=frames,
+        risks={k: held_risks[v][0] for k, v in sources.items()},
+        thresholds={k: np.full(len(frames), held_risks[v][1]) for k, v in sources.items()},
+    )
+    return metrics, fitted[chosen_name], predictions

@@ -124,23 +124,37 @@ def time_matched_auroc(
     return float(won.sum() / pairs.sum()) if pairs.sum() else float("nan")
 
 
+def early_pairs(
+    risks: list[np.ndarray], failure_frames: list[int | None], lead_s: float, fps: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The early-warning comparisons, per (failed episode, successful episode): pairs won
+    (ties counted half) and pairs compared, of the failed episode's risk ``lead_s`` before
+    its failure frame against the successful one's at the same frame (a failure earlier
+    than the lead, or a success shorter than that frame, compares nothing)."""
+    lead = round(lead_s * fps)
+    failed, successes = _by_outcome(risks, failure_frames)
+    won = np.zeros((len(failed), len(successes)))
+    pairs = np.zeros_like(won)
+    for i, (risk, f) in enumerate(failed):
+        k = f - lead
+        if k < 0:
+            continue
+        value = float(risk[k])
+        for j, success in enumerate(successes):
+            if len(success) > k:
+                other = float(success[k])
+                won[i, j] = 1.0 if other < value else 0.5 if other == value else 0.0
+                pairs[i, j] = 1.0
+    return won, pairs
+
+
 def early_auroc(
     risks: list[np.ndarray], failure_frames: list[int | None], lead_s: float, fps: float
 ) -> float:
     """AUROC of each failed episode's risk ``lead_s`` before its failure frame against
-    every successful episode's risk at the same frame (failures earlier than the lead,
-    and successes shorter than that frame, take no part)."""
-    lead = round(lead_s * fps)
-    failed, successes = _by_outcome(risks, failure_frames)
-    won = tied = pairs = 0.0
-    for risk, f in failed:
-        k = f - lead
-        others = np.array([s[k] for s in successes if len(s) > k]) if k >= 0 else np.zeros(0)
-        if not others.size:
-            continue
-        wins, ties = _rank_counts(float(risk[k]), others)
-        won, tied, pairs = won + wins, tied + ties, pairs + others.size
-    return (won + 0.5 * tied) / pairs if pairs else float("nan")
+    every successful episode's risk at the same frame (:func:`early_pairs`)."""
+    won, pairs = early_pairs(risks, failure_frames, lead_s, fps)
+    return float(won.sum() / pairs.sum()) if pairs.sum() else float("nan")
 
 
 def sustained_peak(risk: np.ndarray, frames: int) -> float:

@@ -28,6 +28,7 @@ from teleguide.learn import checkpoint, heldout
 from teleguide.learn.calibration import Calibration
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.export import OLDER_OBSERVATION
+from teleguide.learn.folds import FOLDS_DIR, HeldOutRisks, cross_validated
 from teleguide.learn.networks import Model
 from teleguide.learn.risk import RISK_FILE, Risk, RiskName
 
@@ -137,6 +138,48 @@ def score(
     if dataset_dir is not None:
         target = load_dataset(dataset_dir, labels=labels)
         held = trained.transitions(target, None)
+    metrics, fitted, _ = _evaluate(trained, config, target, held)
+    pooled = fold_risks(model_dir, config) if dataset_dir is None else None
+    if pooled is not None:  # the cross-validated figures, scored again alike
+        block = cross_validated(pooled, config.horizon, target.fps, seed=config.seed)
+        metrics["cross_validated"] = block | {
+            "folds": len(list(_folds(model_dir))),
+            "risk": heldout.chosen_risk(config),
+        }
+    return metrics, fitted
+
+
+def _folds(model_dir: Path | str) -> list[Path]:
+    """The fold checkpoints of a model trained with ``--folds`` (none without)."""
+    return sorted(Path(model_dir, FOLDS_DIR).glob("[0-9]*"), key=lambda p: int(p.name))
+
+
+def held_out_risks(model_dir: Path | str, config: LearnConfig | None = None) -> HeldOutRisks:
+    """The model's held-out risks (its configured risk, refitted as in training, and the
+    time and logistic references), or with ``config`` its risk and false-alarm target."""
+    trained = load_trained(model_dir)
+    config = trained.config if config is None else replace(trained.config, **_asked(config))
+    return _evaluate(trained, config, trained.dataset, trained.held)[2]
+
+
+def fold_risks(model_dir: Path | str, config: LearnConfig | None = None) -> HeldOutRisks | None:
+    """The held-out risks of every fold of a model trained with ``--folds``, pooled (None
+    for a model without folds); ``config`` as for :func:`held_out_risks`."""
+    folds = _folds(model_dir)
+    if not folds:
+        return None
+    return HeldOutRisks.pooled([held_out_risks(fold, config) for fold in folds])
+
+
+def _asked(config: LearnConfig) -> dict:
+    """The fields of ``config`` that scoring may change (the configured risk, its target)."""
+    return {"risk": config.risk, "false_alarm_target": config.false_alarm_target}
+
+
+def _evaluate(
+    trained: Trained, config: LearnConfig, target: Dataset, held: Transitions
+) -> tuple[dict, Risk, HeldOutRisks]:
+    """:func:`teleguide.learn.heldout.evaluate` of ``trained`` on ``held`` of ``target``."""
     return heldout.evaluate(
         trained.model,
         trained.calibration,

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import csv
 import importlib.util
+import json
+import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -28,6 +30,7 @@ from teleguide.learn.calibration import calibrate
 from teleguide.learn.chunk import train_chunk
 from teleguide.learn.config import LearnConfig
 from teleguide.learn.cql import CQL
+from teleguide.learn.folds import FOLDS_DIR, HeldOutRisks, assign_folds, cross_validated
 from teleguide.learn.goal_value import goal_inputs, train_goal_value, train_near_value
 from teleguide.learn.networks import Model
 from teleguide.learn.risk import RISK_FILE
@@ -54,14 +57,19 @@ def split_episodes(
     return sorted(kept), sorted(held)
 
 
-def split_for(dataset: Dataset, config: LearnConfig) -> tuple[list[int], list[int], list[int]]:
+def split_for(
+    dataset: Dataset, config: LearnConfig, held: list[int] | None = None
+) -> tuple[list[int], list[int], list[int]]:
     """The critic's episodes, the calibration episodes (the risk is fitted on them; may
-    be empty) and the scored episodes, as ``config`` asks."""
-    if config.heldout_skill is None:
+    be empty) and the scored episodes, as ``config`` asks; ``held``: a fold's scored
+    episodes instead (every other episode trains, its calibration share as usual)."""
+    if held is not None:
+        train_ids, held_ids = sorted(set(dataset.labels) - set(held)), sorted(held)
+    elif config.heldout_skill is None:
         train_ids, held_ids = split_episodes(dataset, config.heldout_fraction, config.seed)
     else:
         train_ids, held_ids = split_by_skill(dataset, config.heldout_skill)
-    if config.split == "validation":  # the held-out episodes take no part at all
+    if config.split == "validation" and held is None:  # the held-out ones take no part
         train_ids, held_ids = split_episodes(
             dataset, config.heldout_fraction, config.seed + 1, among=train_ids
         )
@@ -129,9 +137,46 @@ def train(
     # them is processor-wide state, so it is switched back off afterwards.
     torch.set_flush_denormal(True)
     try:
-        return _train(dataset_dir, out_dir, config, labels, progress)
+        metrics, _ = _train(dataset_dir, out_dir, config, labels, progress)
+        if config.folds > 1:
+            metrics = _cross_validate(dataset_dir, Path(out_dir), config, labels, progress)
+        return metrics
     finally:
         torch.set_flush_denormal(False)
+
+
+def _cross_validate(
+    dataset_dir: Path | str,
+    out: Path,
+    config: LearnConfig,
+    labels: Path | str | None,
+    progress: bool,
+) -> dict:
+    """Train one critic per fold (``OUT/folds/<k>``, the warning alone: no chunk critic,
+    goal or near-term value), pool their held-out risks and add the ``cross_validated``
+    block to ``OUT/metrics.json``; returns the metrics. Each fold resumes as a run does."""
+    started = time.perf_counter()
+    dataset = load_dataset(dataset_dir, labels=labels)
+    folds = assign_folds(dataset, config.folds, config.seed)
+    parts = []
+    for k, held in enumerate(folds):
+        if progress:
+            print(f"fold {k + 1} of {len(folds)}: {len(held)} episodes held out")
+        _, part = _train(dataset_dir, out / FOLDS_DIR / str(k), config, labels, progress, held)
+        parts.append(part)
+    pooled = HeldOutRisks.pooled(parts)
+    block = cross_validated(pooled, config.horizon, dataset.fps, seed=config.seed)
+    block |= {
+        "folds": len(folds),
+        "risk": heldout.chosen_risk(config),
+        "fold_episodes": folds,
+        "training_s": time.perf_counter() - started,
+    }
+    path = out / "metrics.json"
+    metrics = json.loads(path.read_text())
+    metrics["cross_validated"] = block
+    path.write_text(dumps(metrics, indent=2) + "\n")
+    return metrics
 
 
 def observing_what_is_there(config: LearnConfig, dataset: Dataset, say: bool = True) -> LearnConfig:
@@ -184,14 +229,19 @@ class _Run:
 
 
 def _setup(
-    dataset_dir: Path | str, out_dir: Path | str, config: LearnConfig, labels: Path | str | None
+    dataset_dir: Path | str,
+    out_dir: Path | str,
+    config: LearnConfig,
+    labels: Path | str | None,
+    held: list[int] | None = None,
 ) -> _Run:
-    """Split the episodes, build the transitions and the networks, and resume the
-    training state when ``out/train_state`` holds one of the same settings."""
+    """Split the episodes (``held``: a fold's scored episodes), build the transitions and
+    the networks, and resume the training state when ``out/train_state`` holds one of
+    the same settings."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     dataset = load_dataset(dataset_dir, labels=labels)
-    train_ids, calibration_ids, held_ids = split_for(dataset, config)
+    train_ids, calibration_ids, held_ids = split_for(dataset, config, held)
     train_t, held_t = (
         build_transitions(
             dataset,
@@ -289,9 +339,9 @@ def _loop(run: _Run, config: LearnConfig, progress: bool) -> None:
         board.close()
 
 
-def _finish(run: _Run, dataset_dir: Path | str, config: LearnConfig) -> dict:
+def _finish(run: _Run, dataset_dir: Path | str, config: LearnConfig) -> tuple[dict, HeldOutRisks]:
     """Calibrate on the training scores, save the checkpoint, score the held-out
-    episodes and write ``metrics.json``."""
+    episodes and write ``metrics.json``; returns it, and the held-out risks."""
     model, train_t = run.model, run.train_t
     model.eval()
     calibration = calibrate(
@@ -321,7 +371,7 @@ def _finish(run: _Run, dataset_dir: Path | str, config: LearnConfig) -> dict:
         },
     )
     checkpoint.save(run.out, model.cpu(), info, calibration)
-    metrics, risk = heldout.evaluate(
+    metrics, risk, predictions = heldout.evaluate(
         model,
         calibration,
         run.dataset,
@@ -334,7 +384,7 @@ def _finish(run: _Run, dataset_dir: Path | str, config: LearnConfig) -> dict:
     # The warning the assistance can render, beside the calibration it is built on.
     write_json(run.out / RISK_FILE, risk.to_dict())
     (run.out / "metrics.json").write_text(dumps(metrics, indent=2) + "\n")
-    return metrics
+    return metrics, predictions
 
 
 def _train(
@@ -343,9 +393,13 @@ def _train(
     config: LearnConfig,
     labels: Path | str | None,
     progress: bool,
-) -> dict:
-    run = _setup(dataset_dir, out_dir, config, labels)
+    held: list[int] | None = None,
+) -> tuple[dict, HeldOutRisks]:
+    """One run; with ``held`` (a fold's episodes) the critic and its warning alone."""
+    run = _setup(dataset_dir, out_dir, config, labels, held)
     _loop(run, config, progress)
+    if held is not None:
+        return _finish(run, dataset_dir, config)
     if run.model.chunk is not None:  # from its start on every run: it takes minutes
         train_chunk(run.model.chunk, run.model.norm, run.train_t, config, run.out)
     environment = run.dataset.features.get(ENVIRONMENT, {}).get("names") or []
