@@ -2,10 +2,12 @@
 
 A median lead over every failed episode hides which failures a warning can see coming:
 an e-stop whose force rises within a frame, a cup that slides as it is set down, a
-time-out. This script re-scores each model's scored episodes (held-out, or validation
-for a ``--split validation`` model) with its own ``risk.json`` (threshold included) and
-prints, per cause, how many failures there were, how many were warned at least 0.5 s
-ahead, and the median lead; and how many successes were warned for longer than 0.5 s.
+time-out. This script scores each model's episodes with its configured risk (refitted as
+in training, threshold included): its held-out (or validation) episodes, or, for a model
+trained with ``--folds``, every episode, each by the critic of the fold that held it out.
+It prints, per cause, how many failures there were, the share warned at least 0.5 s ahead
+with its 95% interval (Wilson's, over episodes), and the median lead; and the share of
+successes warned for longer than 0.5 s.
 
     python benchmarks/warning_causes.py runs/warn/models/peg_insert runs/warn/models/box_open
 """
@@ -13,56 +15,79 @@ ahead, and the median lead; and how many successes were warned for longer than 0
 from __future__ import annotations
 
 import argparse
+import math
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
-from teleguide.learn import heldout
 from teleguide.learn.metrics import lead_time, longest_warning
-from teleguide.learn.score import load_trained
+from teleguide.learn.score import fold_risks, held_out_risks, load_trained
 
 LEAD_S = 0.5  # a warning this far ahead counts as warned in time
 FALSE_ALARM_S = 0.5  # a success warned for longer than this was falsely alarmed
+Z95 = 1.959964  # the normal quantile of a two-sided 95% interval
+
+
+def wilson(hits: int, n: int) -> tuple[float, float]:
+    """The 95% Wilson score interval of a share ``hits / n`` (exact at 0 and n, unlike
+    the normal one); (nan, nan) for no episodes."""
+    if n == 0:
+        return math.nan, math.nan
+    p, z2 = hits / n, Z95 * Z95
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def by_cause(model_dir: Path) -> tuple[dict[str, list[float]], list[bool]]:
-    """Each failure cause's leads (s) and each success's alarm, on the scored episodes."""
+    """Each failure cause's leads (s) and each success's alarm, on the scored episodes
+    (every episode, folds pooled, for a model trained with ``--folds``)."""
     trained = load_trained(model_dir)
-    risk, raw = trained.configured_risk()
-    dataset, held = trained.dataset, trained.held
-    causes = {int(e["episode_index"]): str(e.get("cause") or "unknown") for e in dataset.episodes}
+    held = fold_risks(model_dir) or held_out_risks(model_dir)
+    fps = trained.dataset.fps
+    causes = {
+        int(e["episode_index"]): str(e.get("cause") or "unknown") for e in trained.dataset.episodes
+    }
     leads: dict[str, list[float]] = defaultdict(list)
     alarms: list[bool] = []
-    episodes = np.unique(held.episode_index)
-    frames = heldout.failure_frames(dataset, held)
-    for episode, values, failure in zip(
-        episodes, heldout.per_episode(held, raw), frames, strict=True
+    for episode, risk, threshold, failure in zip(
+        held.episodes,
+        held.risks["chosen"],
+        held.thresholds["chosen"],
+        held.failure_frames,
+        strict=True,
     ):
-        smoothed = risk.smooth(values, dataset.fps)
         if failure is None:
-            alarms.append(longest_warning(smoothed, risk.threshold) > FALSE_ALARM_S * dataset.fps)
+            alarms.append(longest_warning(risk, threshold) > FALSE_ALARM_S * fps)
         else:
-            lead = lead_time(smoothed, failure, risk.threshold, dataset.fps)
-            leads[causes[int(episode)]].append(lead)
+            leads[causes[episode]].append(lead_time(risk, failure, threshold, fps))
     return dict(leads), alarms
+
+
+def _share(hits: int, n: int) -> str:
+    low, high = wilson(hits, n)
+    return f"{hits} ({hits / n:.2f} [{low:.2f}, {high:.2f}])" if n else "-"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("models", nargs="+", type=Path, help="checkpoint folders")
     args = parser.parse_args()
-    print(f"| model | cause | episodes | warned (>= {LEAD_S} s ahead) | median lead (s) |")
+    print(
+        f"| model | cause | episodes | warned >= {LEAD_S} s ahead (share [95%]) | median lead (s) |"
+    )
     print("|---|---|---|---|---|")
     for model_dir in args.models:
         leads, alarms = by_cause(model_dir)
         for cause, values in sorted(leads.items()):
             ahead = sum(v >= LEAD_S for v in values)
             median = float(np.median(values))
-            print(f"| {model_dir.name} | {cause} | {len(values)} | {ahead} | {median:.2f} |")
-        warned = sum(alarms)
+            cells = f"{len(values)} | {_share(ahead, len(values))} | {median:.2f}"
+            print(f"| {model_dir.name} | {cause} | {cells} |")
         label = f"(successes; warned > {FALSE_ALARM_S} s)"
-        print(f"| {model_dir.name} | {label} | {len(alarms)} | {warned} | - |")
+        alarmed = _share(sum(alarms), len(alarms))
+        print(f"| {model_dir.name} | {label} | {len(alarms)} | {alarmed} | - |")
 
 
 if __name__ == "__main__":

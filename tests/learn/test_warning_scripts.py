@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 import sys
 
+import pytest
+
 
 def test_the_split_false_alarms_add_up_to_the_models_own(load_benchmark, tiny_model):
     parts = load_benchmark("warning_retries").breakdown(tiny_model)
@@ -77,6 +79,14 @@ def test_the_failure_geometry_reads_the_object_features_before_the_failure(
     knocked = next(r for r in rows if r.startswith("| peg_knocked_over |"))
     at_failure = knocked.split("|")[3]  # "median cm, beyond" at the failure frame
     assert float(at_failure.split(",")[1]) == 1.0  # the knocked peg is off its start
+
+
+def test_the_wilson_interval_of_a_share(load_benchmark):
+    wilson = load_benchmark("warning_causes").wilson
+    assert wilson(0, 10)[0] == 0.0 and 0.25 < wilson(0, 10)[1] < 0.35  # not [0, 0]
+    low, high = wilson(5, 10)
+    assert low == pytest.approx(1 - high) and 0.2 < low < 0.25
+    assert wilson(10, 10)[1] == pytest.approx(1.0)
 
 
 def test_the_bootstrap_refuses_a_split_without_both_outcomes(load_benchmark):
