@@ -121,3 +121,42 @@ def test_frame_action_is_the_mean_command_over_its_period():
         window = np.array(issued[k * per_period : (k + 1) * per_period])
         np.testing.assert_allclose(frame.command["left_joint.vel"], window.mean(0), atol=1e-12)
     assert np.abs(frames[2].command["left_joint.vel"]).max() > 1e-3  # it did move
+
+
+def test_each_frame_keeps_the_peak_and_rms_of_the_servo_ticks_since_the_last():
+    """The precursors of frame k are those of the ticks after frame k-1's, up to and
+    with frame k's own: contact torques and follower-less-leader tracking errors."""
+    platform, session = make_sim_session("factr", session_config=SessionConfig(policy_dt=0.04))
+    hand = platform.teleoperator()
+    readings = []
+
+    def hook(t, leader, follower):
+        hand.set_hand_torque("left", np.full(7, 0.4 * np.sin(11 * t)))
+        error = {
+            s: follower[f"{s}_joint.pos"]
+            - platform.couplings[s].to_follower(leader[f"{s}_joint.pos"])
+            for s in ("left", "right")
+        }
+        readings.append(
+            {**{f"{s}_joint.tau_ext": follower[f"{s}_joint.tau_ext"].copy() for s in error},
+             **{f"{s}_joint.tracking_error": e for s, e in error.items()}}
+        )  # fmt: skip
+
+    session.servo_hooks.append(hook)
+    frames = session.run(0.3)
+    per = session.config.servo_per_policy
+    assert set(frames[0].precursors) == {
+        f"{s}_joint.{q}_{stat}"
+        for s in ("left", "right")
+        for q in ("tau_ext", "tracking_error")
+        for stat in ("peak", "rms")
+    }
+    for k, frame in enumerate(frames):
+        ticks = readings[max(0, (k - 1) * per + 1) : k * per + 1]
+        assert len(ticks) == (1 if k == 0 else per)
+        for key in ticks[0]:
+            window = np.array([r[key] for r in ticks])
+            np.testing.assert_allclose(frame.precursors[f"{key}_peak"], np.abs(window).max(0))
+            rms = np.sqrt((window**2).mean(0))
+            np.testing.assert_allclose(frame.precursors[f"{key}_rms"], rms, rtol=1e-12)
+    assert max(f.precursors["left_joint.tracking_error_peak"].max() for f in frames) > 1e-4

@@ -27,10 +27,12 @@ from teleguide.data.schema import (
     IMAGES,
     INTERVENTION,
     LEADER_TORQUE,
+    PRECURSORS,
     REWARD,
     STATE,
     STATE_PARTS,
     SUCCESS,
+    precursor_keys,
 )
 
 
@@ -48,6 +50,8 @@ class FrameLike(Protocol):
     def command(self) -> Mapping[str, np.ndarray]: ...
     @property
     def leader_torque(self) -> Mapping[str, np.ndarray]: ...
+    @property
+    def precursors(self) -> Mapping[str, np.ndarray]: ...
 
 
 # Stream prefix -> the frame's dict it stacks.
@@ -56,6 +60,7 @@ STREAMS = (
     ("follower", "follower"),
     ("action", "command"),
     ("leader_torque", "leader_torque"),
+    ("precursors", "precursors"),
 )
 
 
@@ -72,7 +77,8 @@ def stack_frames(frames: Sequence[FrameLike]) -> dict[str, np.ndarray]:
 def frame_columns(streams: Mapping[str, np.ndarray], success: bool) -> dict[str, np.ndarray]:
     """The per-frame columns of one episode (without the dataset's index columns): the
     features of :func:`teleguide.data.schema.features`, ``observation.environment_state``
-    only when there is an ``environment_state`` stream, and ``assist.*`` where recorded."""
+    only when there is an ``environment_state`` stream, and ``assist.*`` and the servo-rate
+    precursors where recorded."""
     f = streams
     n = len(f["timestamp"])
 
@@ -93,6 +99,11 @@ def frame_columns(streams: Mapping[str, np.ndarray], success: bool) -> dict[str,
     intervention = (
         {INTERVENTION: np.asarray(f[INTERVENTION], dtype=bool)} if INTERVENTION in f else {}
     )
+    precursors = {
+        key: stack([f"precursors.{k}" for k in precursor_keys(key)])
+        for key in PRECURSORS
+        if all(f"precursors.{k}" in f for k in precursor_keys(key))
+    }
     done = np.zeros(n, dtype=bool)
     done[-1] = True
     return {
@@ -100,6 +111,7 @@ def frame_columns(streams: Mapping[str, np.ndarray], success: bool) -> dict[str,
         **environment,
         CONTACT: stack([f"follower.{s}_joint.tau_ext" for s in SIDES]),
         LEADER_TORQUE: stack([f"leader_torque.{s}_joint.effort" for s in SIDES]),
+        **precursors,
         ACTION: stack([f"action.{s}_{k}" for s in SIDES for k in ACTION_PARTS]),
         REWARD: np.full(n, reward, dtype=np.float32),
         DONE: done,

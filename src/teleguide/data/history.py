@@ -82,12 +82,14 @@ class LiveObservation:
         leader: dict[str, np.ndarray],
         follower: dict[str, np.ndarray],
         environment: np.ndarray,
+        precursors: dict[str, np.ndarray] | None = None,
     ) -> np.ndarray:
-        """The observation of the frame recorded at ``t`` (frames in time order)."""
+        """The observation of the frame recorded at ``t`` (frames in time order), with
+        the session frame's servo-rate ``precursors`` for keys that name them."""
         history = None
         if self._history is not None:
             history = self._history.update(t, contact_vector(follower))
-        return observation_vector(leader, follower, environment, self.keys, history)
+        return observation_vector(leader, follower, environment, self.keys, history, precursors)
 
 
 def history_columns(frames: dict[str, np.ndarray], where: str) -> dict[str, np.ndarray]:

@@ -34,6 +34,7 @@ EVENTS = "events"
 VECTORS = {
     CONTACT: "contact_torque",
     LEADER_TORQUE: "leader_torque",
+    "observation.contact_torque_peak": "contact_torque_peak",  # between frames
     "assist.tau_guide": "tau_guide",
 }
 SINGLE = {"assist.q_norm": "assist/q_norm", "assist.g": "assist/g"}

@@ -8,6 +8,11 @@ Per frame (the policy rate):
   a dataset of the real station, which has no object poses;
 - ``observation.contact_torque``: the followers' contact-only joint torques;
 - ``observation.leader_torque``: the torque rendered on the leaders;
+- ``observation.contact_torque_peak`` and ``_rms``, ``observation.tracking_error_peak`` and
+  ``_rms``: per joint, the peak magnitude and the RMS over the servo ticks of the policy
+  period that ends at the frame (20 at 500 Hz and 25 fps, the frame's own reading the last)
+  of the contact torque (Nm) and of the tracking error, the follower's angle less the one
+  its leader asks for (rad): what happens between frames (:data:`PRECURSORS`);
 - ``action``: per side, the follower joint-velocity command as issued (mean over the
   policy period the frame starts) and the gripper command (16 values);
 - ``next.reward`` (+1 / -1 broadcast by outcome), ``next.done``, ``next.success``;
@@ -42,6 +47,17 @@ REWARD, DONE, SUCCESS = "next.reward", "next.done", "next.success"
 IMAGES = "observation.images"  # prefix of the video features, one per camera
 # Whether a watching expert, not the operator, held the leaders (an intervention).
 INTERVENTION = "intervention"
+# Servo-rate precursors: per frame, over the servo ticks of the period ending at it, the
+# peak magnitude and the RMS of each joint's contact torque and tracking error. Feature ->
+# (quantity, statistic); the session's ``Frame.precursors`` keys are
+# ``<side>_joint.<quantity>_<statistic>`` and the dataset's entries
+# ``<side>_joint<j>.<quantity>_<statistic>``.
+PRECURSORS = {
+    "observation.contact_torque_peak": ("tau_ext", "peak"),
+    "observation.contact_torque_rms": ("tau_ext", "rms"),
+    "observation.tracking_error_peak": ("tracking_error", "peak"),
+    "observation.tracking_error_rms": ("tracking_error", "rms"),
+}
 INDEX_FEATURES = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 
 
@@ -83,13 +99,15 @@ def features(
     assisted: bool = False,
     videos: dict[str, dict] | None = None,
     intervention: bool = False,
+    precursors: bool = False,
 ) -> dict[str, dict]:
     """LeRobot ``features`` of a teleguide dataset with these object feature names
     (None: no ``observation.environment_state`` feature at all, as on the real station,
     which knows no object poses); ``assisted`` adds what the assistance did at each
     frame (``assist.*``); ``videos`` adds video features (``observation.images.<camera>``
     -> :func:`teleguide.data.video.video_feature`); ``intervention`` adds whether a
-    watching expert held the leaders at each frame (``intervention``)."""
+    watching expert held the leaders at each frame (``intervention``); ``precursors``
+    the servo-rate precursors (:data:`PRECURSORS`)."""
 
     def vector(names: list[str], dtype: str = "float32") -> dict:
         return {"dtype": dtype, "shape": [len(names)], "names": names}
@@ -113,6 +131,14 @@ def features(
         **environment,
         CONTACT: vector([n for s in SIDES for n in _joints(s, "", "tau_ext")]),
         LEADER_TORQUE: vector([n for s in SIDES for n in _joints(s, "leader_", "effort")]),
+        **(
+            {
+                key: vector([n for s in SIDES for n in _joints(s, "", f"{q}_{stat}")])
+                for key, (q, stat) in PRECURSORS.items()
+            }
+            if precursors
+            else {}
+        ),
         ACTION: vector(action_names()),
         REWARD: {"dtype": "float32", **scalar},
         DONE: {"dtype": "bool", **scalar},
@@ -142,7 +168,7 @@ _ACTION_KEYS = [f"{s}_{k}" for s in SIDES for k in ACTION_PARTS]
 
 # The features a live session can assemble into a learned model's observation (which of
 # them a model reads, in which order, is its LearnConfig.observation_keys).
-LIVE_OBSERVATION = (STATE, ENVIRONMENT, CONTACT, ELAPSED, CONTACT_LOAD)
+LIVE_OBSERVATION = (STATE, ENVIRONMENT, CONTACT, ELAPSED, CONTACT_LOAD, *PRECURSORS)
 _CONTACT_KEYS = [f"{s}_joint.tau_ext" for s in SIDES]
 
 
@@ -155,6 +181,7 @@ def observation_size(keys: Sequence[str], environment: int) -> int:
         CONTACT: contact,
         ELAPSED: 1,
         CONTACT_LOAD: contact,
+        **{key: contact for key in PRECURSORS},
     }
     unknown = [k for k in keys if k not in sizes]
     if unknown:
@@ -188,11 +215,13 @@ def observation_vector(
     environment: np.ndarray,
     keys: Sequence[str],
     history: dict[str, np.ndarray] | None = None,
+    precursors: dict[str, np.ndarray] | None = None,
 ) -> np.ndarray:
     """The observation of one instant as the learned model reads it: the features
     ``keys`` side by side, each laid out as in the dataset (entries are 1-D arrays, as
     the interfaces give them); ``history`` holds this frame's features with memory
-    (:class:`teleguide.data.history.History`), for the keys that name them."""
+    (:class:`teleguide.data.history.History`), for the keys that name them, and
+    ``precursors`` the session frame's servo-rate precursors (``Frame.precursors``)."""
     parts: list[np.ndarray] = []
     for key in keys:
         if key == STATE:
@@ -205,9 +234,20 @@ def observation_vector(
             if history is None:
                 raise KeyError(f"{key!r} needs the session's history features; none were given")
             parts.append(history[key])
+        elif key in PRECURSORS:
+            if not precursors:
+                raise KeyError(f"{key!r} needs the session frame's precursors; none were given")
+            parts += [precursors[k] for k in precursor_keys(key)]
         else:
             raise KeyError(f"no live feature {key!r}; a session can give {list(LIVE_OBSERVATION)}")
     return np.concatenate(parts)
+
+
+def precursor_keys(feature: str) -> list[str]:
+    """The session frame's ``precursors`` entries (per side) of one :data:`PRECURSORS`
+    feature, in its order."""
+    quantity, statistic = PRECURSORS[feature]
+    return [f"{s}_joint.{quantity}_{statistic}" for s in SIDES]
 
 
 def contact_vector(follower: dict[str, np.ndarray]) -> np.ndarray:

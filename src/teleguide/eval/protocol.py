@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 from teleguide.assist.guidance import GuidanceConfig
 from teleguide.data.recording import EpisodeOutcome, Recording
-from teleguide.data.schema import ENVIRONMENT, action_slices, features
+from teleguide.data.schema import ENVIRONMENT, PRECURSORS, action_slices, features
 from teleguide.errors import CheckpointError, ConfigError, check_name
 from teleguide.sim.episode import episode_frames
 from teleguide.sim.operator import SKILLS
@@ -351,7 +351,7 @@ def _record(recorder: Recording, record: TrialRecord, frames: TrialFrames) -> No
     recorder.log_episode(
         f"{record.task}/trial_{record.trial:03d}/{record.method}",
         columns,
-        features(names, assisted="assist.g" in columns),
+        features(names, assisted="assist.g" in columns, precursors=set(PRECURSORS) <= set(columns)),
         EpisodeOutcome(record.success, record.cause, frames.failure_frame),
     )
 

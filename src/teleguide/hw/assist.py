@@ -74,7 +74,7 @@ class PolicyTick:
 
     def __call__(self, frame: Frame) -> bool:
         last = self._previous or frame
-        obs = self._observe(frame.t, frame.leader, frame.follower, NO_POSES)
+        obs = self._observe(frame.t, frame.leader, frame.follower, NO_POSES, frame.precursors)
         self.guided.policy_tick(frame.t, obs, action_vector(last.command))
         self._previous = frame
         self.ticks += 1

@@ -39,7 +39,7 @@ from teleguide.hw.station import StationConfig, run_station
 from teleguide.robot.coupling import JointCoupling
 from teleguide.teleop.gravity import GravityCompensation
 from teleguide.teleop.interfaces import Robot, Teleoperator
-from teleguide.teleop.session import Frame
+from teleguide.teleop.session import Frame, records_precursors
 
 CAUSE = "operator"  # a failure's cause: the operator's call, not a detector's
 
@@ -159,7 +159,7 @@ def record_episodes(
     writer = DatasetWriter(
         Path(config.out),
         round(1 / session.policy_dt),
-        features(None, intervention=config.interventions),
+        features(None, intervention=config.interventions, precursors=records_precursors(robot)),
     )
     discarded = sessions = 0
     for number in range(1, config.episodes + 1):

@@ -31,8 +31,9 @@ import numpy as np
 from tqdm import tqdm
 
 from teleguide.data.labels import outcome_counts
+from teleguide.data.lerobot import INFO_PATH, read_json
 from teleguide.data.recording import EpisodeOutcome, Recording, camera_frames
-from teleguide.data.schema import features, image_key
+from teleguide.data.schema import PRECURSORS, features, image_key
 from teleguide.data.video import video_feature
 from teleguide.data.writer import DatasetWriter
 from teleguide.errors import ConfigError, DatasetError, check_name
@@ -249,7 +250,12 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
         assisted=assisted,
         videos=videos,
         intervention=intervention is not None,
+        precursors=True,
     )
+    # A collection begun before the servo-rate precursors were recorded goes on without.
+    info = out / INFO_PATH
+    unrecorded = set(PRECURSORS) - set(read_json(info)["features"]) if info.exists() else set()
+    dataset_features = {k: v for k, v in dataset_features.items() if k not in unrecorded}
     writer = DatasetWriter(out, fps, dataset_features)
     # Episodes record their exploration themselves; a folder keeps one setting.
     _check_made_by(out, writer.episodes, {**made_by, **config.exploration.record()})
@@ -278,6 +284,7 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
         with recording as recorder:
             for frames, record in results:
                 start = time.perf_counter()
+                frames = {k: v for k, v in frames.items() if k not in unrecorded}
                 writer.add_episode(frames, task.description, {**record, **made_by})
                 if videos and progress and bar.n == bar.initial:
                     frame_count = len(frames["timestamp"]) * len(videos)

@@ -247,7 +247,9 @@ class EpisodeRun:
             frames = self.session.frames
             last = frames[-2] if len(frames) > 1 else frame
             environment = self.features[-1]
-            obs = self._observe(frame.t, frame.leader, frame.follower, environment)
+            obs = self._observe(
+                frame.t, frame.leader, frame.follower, environment, frame.precursors
+            )
             out = self.guided.policy_tick(frame.t, obs, action_vector(last.command))
             tau = self.guided.guidance.tau
             values = (

@@ -8,7 +8,10 @@ is the mean joint-velocity command over the policy period it starts (the followe
 increment over that period divided by its length), so that it is the action taken from
 the frame's state and carries no servo-rate tremor aliased to the policy rate. The servo path
 reuses preallocated buffers: nothing is allocated or logged there but the few small
-temporaries NumPy needs.
+temporaries NumPy needs. What happens between frames is kept too: over the servo ticks of
+the period that ends at each frame, the peak magnitude and the RMS of each joint's contact
+torque and tracking error (``Frame.precursors``; a force spike shorter than a frame
+period is in them though no frame reads it).
 """
 
 from __future__ import annotations
@@ -65,6 +68,11 @@ class Frame:
     follower: dict[str, np.ndarray]
     command: dict[str, np.ndarray]
     leader_torque: dict[str, np.ndarray]
+    # Over the servo ticks since the previous frame, this one's included: per side, the
+    # peak |.| and the RMS of the contact torque (``<side>_joint.tau_ext_peak``, ``_rms``,
+    # Nm) and of the tracking error, follower less leader through S (``<side>_joint.
+    # tracking_error_peak``, ``_rms``, rad). Empty for a robot without contact torques.
+    precursors: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 def _copy(d: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -73,6 +81,18 @@ def _copy(d: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 # (side, position key, velocity key, gripper key), formatted once, not every tick.
 _KEYS = tuple((s, f"{s}_joint.pos", f"{s}_joint.vel", f"{s}_gripper.pos") for s in SIDES)
+_TORQUE_KEYS = tuple(f"{s}_joint.tau_ext" for s in SIDES)
+# Frame.precursors keys: rows of the servo window (contact torques, then tracking errors).
+_PRECURSOR_ROWS = tuple(
+    f"{s}_joint.{quantity}" for quantity in ("tau_ext", "tracking_error") for s in SIDES
+)
+
+
+def records_precursors(robot: Robot) -> bool:
+    """Whether a session on ``robot`` keeps the servo-rate precursors (``Frame.precursors``):
+    only a robot that reads its joints' contact torques."""
+    return set(_TORQUE_KEYS) <= set(robot.observation_features)
+
 
 ServoHook = Callable[[float, Mapping[str, np.ndarray], Mapping[str, np.ndarray]], None]
 PolicyHook = Callable[[Frame], bool | None]
@@ -111,6 +131,13 @@ class Session:
         # Running sum of the velocity commands over the open policy period.
         self._period_sum = np.zeros((n, N_JOINTS))
         self._period_ticks = 0
+        # The servo window of the precursors: each tick's contact torques and tracking
+        # errors (rows as _PRECURSOR_ROWS), their running peak |.| and sum of squares.
+        self._windowed = records_precursors(self.robot)
+        self._reading = np.zeros((2 * n, N_JOINTS))
+        self._scratch = np.zeros_like(self._reading)
+        self._peak, self._squares = np.zeros_like(self._reading), np.zeros_like(self._reading)
+        self._window_ticks = 0
 
     def follower_command(
         self, leader: Mapping[str, np.ndarray], follower: Mapping[str, np.ndarray]
@@ -138,6 +165,8 @@ class Session:
             hook(self.t, leader, follower)
         command = self.follower_command(leader, follower)
         self.method.leader_torque(leader, follower, self._torque)
+        if self._windowed:
+            self._watch(follower)
         frame = None
         if self.ticks % self._servo_per_policy == 0:
             self._close_period()
@@ -147,6 +176,7 @@ class Session:
                 follower=_copy(follower),
                 command=_copy(command),
                 leader_torque=_copy(self._torque),
+                precursors=self._close_window() if self._windowed else {},
             )
             self.frames.append(frame)
         self._period_sum += self._velocity
@@ -174,6 +204,31 @@ class Session:
                 break
         self._close_period()
         return self.frames
+
+    def _watch(self, follower: Mapping[str, np.ndarray]) -> None:
+        """Add this tick's contact torques and tracking errors to the servo window."""
+        r, n = self._reading, len(_KEYS)
+        for i, (_, pos, _, _) in enumerate(_KEYS):
+            r[i] = follower[_TORQUE_KEYS[i]]
+            r[n + i] = follower[pos]
+        r[n:] -= self._q_des  # the follower less where its leader asks it to be
+        np.abs(r, out=self._scratch)
+        np.maximum(self._peak, self._scratch, out=self._peak)
+        np.multiply(r, r, out=self._scratch)
+        self._squares += self._scratch
+        self._window_ticks += 1
+
+    def _close_window(self) -> dict[str, np.ndarray]:
+        """The window's precursors (``Frame.precursors``), and a new window."""
+        rms = np.sqrt(self._squares / self._window_ticks)
+        out = {}
+        for i, key in enumerate(_PRECURSOR_ROWS):
+            out[f"{key}_peak"] = self._peak[i].copy()
+            out[f"{key}_rms"] = rms[i]
+        self._peak[:] = 0.0
+        self._squares[:] = 0.0
+        self._window_ticks = 0
+        return out
 
     def _close_period(self) -> None:
         """Store the mean velocity command of the period the last frame opened."""
