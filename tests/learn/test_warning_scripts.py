@@ -98,3 +98,13 @@ def test_the_bootstrap_refuses_a_split_without_both_outcomes(load_benchmark):
         load_benchmark("warning_intervals").intervals(
             _held(risks, 0.5, risks, [None] * 3), horizon=25, fps=25.0
         )
+
+
+def test_the_rise_benchmark_reads_the_frame_period_ending_at_a_time(load_benchmark):
+    import numpy as np
+
+    peak = load_benchmark("estop_rise")._window_peak
+    times = np.arange(0, 0.2, 0.002)
+    ratios = np.where(times > 0.1, 0.9, 0.1)
+    assert peak(times, ratios, 0.1) == 0.1  # the 40 ms up to 0.1 s, the spike after it
+    assert peak(times, ratios, 0.12) == 0.9
