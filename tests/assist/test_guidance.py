@@ -199,10 +199,14 @@ def test_an_infinite_score_is_a_fault_not_a_safe_score():
     assert np.abs(_run(g, 50, [np.full((2, 7), 1.0)])).max() == 0.0
 
 
-def _held(law: str, action: np.ndarray, a_tele: np.ndarray, dq: np.ndarray) -> np.ndarray:
+def _held(
+    law: str, action: np.ndarray, a_tele: np.ndarray, dq: np.ndarray, **changes
+) -> np.ndarray:
     """The steady torque (2, 7) of a law at full intensity (g = 1), with the
     operator's command ``a_tele`` and the leader moving at ``dq``, before saturation."""
-    config = GuidanceConfig(law=law, tau_max=100.0, tau_rate=1e6, D_0=0.02, K_max=1.0, fixed_g=1.0)
+    config = GuidanceConfig(
+        law=law, tau_max=100.0, tau_rate=1e6, D_0=0.02, K_max=1.0, fixed_g=1.0, **changes
+    )
     g = Guidance(StubModel(0.0, action), config, SLICES, GAINS)
     taus = []
     for k in range(400):
@@ -245,6 +249,24 @@ def test_the_anisotropic_law_resists_only_motion_against_the_correction():
     assert np.abs(np.delete(tau.ravel(), 0)).max() < 1e-12
     # Standing still, nothing pushes the operator.
     assert np.abs(_held("anisotropic", action, a_tele, np.zeros((2, 7)))).max() < 1e-12
+
+
+def test_the_anisotropic_law_resists_a_small_correction_in_proportion_to_its_size():
+    action, a_tele = np.zeros(16), np.zeros(16)
+    a_tele[0] = -0.5
+    against = np.zeros((2, 7))
+    against[0, 0] = -0.4
+    full = _held("anisotropic", action, a_tele, against)[0, 0] - 0.02 * 0.4
+    g = Guidance(StubModel(0.0, action), GuidanceConfig(), SLICES, GAINS)
+    g.policy_tick(0.0, np.zeros(10), a_tele)
+    size = float(np.linalg.norm(g._correction[0]))  # the leader correction, rad/s
+    for share in (0.25, 0.5):  # full resistance at size / share: that share of it
+        tau = _held("anisotropic", action, a_tele, against, anisotropic_full=size / share)
+        assert tau[0, 0] - 0.02 * 0.4 == pytest.approx(share * full, rel=1e-9)
+    at_full = _held("anisotropic", action, a_tele, against, anisotropic_full=size)
+    assert at_full[0, 0] - 0.02 * 0.4 == pytest.approx(full, rel=1e-9)
+    with pytest.raises(ConfigError, match="anisotropic_full"):
+        GuidanceConfig(anisotropic_full=-1.0)
 
 
 def test_an_unknown_law_is_refused_with_the_choices():

@@ -116,6 +116,10 @@ class GuidanceConfig:
     # station's (teleguide.hw.assist.STATION_GUIDANCE). ours_paper keeps the attractor, the
     # actor and Q~.
     law: Law = "anisotropic"
+    # With the anisotropic law: the leader correction's size (rad/s, per arm) at which it
+    # resists at full K_v; a smaller one resists in proportion (a weak, uncertain slope
+    # asks less firmly). 0: full wherever there is a correction (the direction alone).
+    anisotropic_full: float = 0.0
     risk: RiskSource = "none"  # what sets the intensity g (module docstring)
     direction: Direction = "value_gradient"
     # Slope of g per unit of logit of the warning above its alarm: g reaches 0.46 at odds
@@ -235,6 +239,10 @@ class GuidanceConfig:
             )
         if not (self.dt_pi > 0 and self.dt_s > 0 and self.watchdog_periods > 0):
             raise ConfigError("GuidanceConfig.dt_pi, dt_s and watchdog_periods must be > 0")
+        if self.anisotropic_full < 0:
+            raise ConfigError(
+                f"GuidanceConfig.anisotropic_full must be >= 0 rad/s; got {self.anisotropic_full}"
+            )
         if self.fixed_g is not None and not 0 <= self.fixed_g <= 1:
             raise ConfigError(f"GuidanceConfig.fixed_g must be in [0, 1]; got {self.fixed_g}")
 
@@ -379,6 +387,8 @@ class Guidance:
             norm = np.sqrt(np.einsum("ij,ij->i", self._correction, self._correction))
             self._unit[:] = 0.0  # an arm with no correction resists nothing
             np.divide(self._correction, norm[:, None], out=self._unit, where=norm[:, None] > 0)
+            if c.anisotropic_full > 0:  # sqrt: the law multiplies by the unit row twice
+                self._unit *= np.sqrt(np.minimum(norm / c.anisotropic_full, 1.0))[:, None]
         n = N_JOINTS
         out.dq_des = {side: step[n * i : n * i + n] for i, side in enumerate(SIDES)}
         self.output = out
