@@ -4,13 +4,14 @@ warning would need.
 A follower stops when a 10 ms low-pass of any joint's contact torque passes its limit
 (``SafetyLimits``). For each task, ``factr`` episodes with mixed operators (a skill drawn
 by seed) are run from ``--seed`` (``--episodes`` of them); a servo hook records, at every
-servo tick, the worst joint's ``|tau_ext| / limit`` (the unfiltered reading). For every torque e-stop
-(``estop_torque``) it reports how long before the trip that ratio last stood below 0.25, 0.5
-and 0.75 of the limit (the rise), and the ratio 0.2 s before the trip: the largest over the
-servo ticks of the frame period ending there (what ``observation.contact_torque_peak``
-holds then). Beside it, the same ratio's 95th and 99th percentile over every frame period
-of the successful episodes: an e-stop whose ratio 0.2 s ahead is below what successes
-reach all the time cannot be warned of 0.2 s ahead by the torque.
+servo tick, the worst joint's ``|tau_ext| / limit`` (the unfiltered reading). For every
+torque e-stop (``estop_torque``) it reports how long before the trip that ratio last stood
+below 0.25, 0.5 and 0.75 of the limit (the rise), and the ratio 0.2 s before the trip: the
+largest over the servo ticks of the frame period ending there (what
+``observation.contact_torque_peak`` holds then). Beside it, the same ratio's 95th and 99th
+percentile over every frame period of the successful episodes: an e-stop whose ratio 0.2 s
+ahead is below what successes reach all the time cannot be warned of 0.2 s ahead by the
+torque.
 
     python benchmarks/estop_rise.py --tasks peg_insert box_open --episodes 80 --seed 90000
 """
