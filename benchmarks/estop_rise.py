@@ -6,9 +6,9 @@ A follower stops when a 10 ms low-pass of any joint's contact torque passes its 
 by seed) are run from ``--seed`` (``--episodes`` of them); a servo hook records, at every
 servo tick, the worst joint's ``|tau_ext| / limit`` (the unfiltered reading). For every
 torque e-stop (``estop_torque``) it reports how long before the trip that ratio last stood
-below 0.25, 0.5 and 0.75 of the limit (the rise), and the ratio 0.2 s before the trip: the
-largest over the servo ticks of the frame period ending there (what
-``observation.contact_torque_peak`` holds then). Beside it, the same ratio's 95th and 99th
+below 0.25, 0.5 and 0.75 of the limit (the rise), and the ratio at the last frame 0.2 s
+or more before the trip: the largest over the servo ticks of that frame's period (what its
+``observation.contact_torque_peak`` holds). Beside it, the same ratio's 95th and 99th
 percentile over every frame period of the successful episodes: an e-stop whose ratio 0.2 s
 ahead is below what successes reach all the time cannot be warned of 0.2 s ahead by the
 torque.
@@ -26,10 +26,11 @@ import numpy as np
 from teleguide.arms import SIDES
 from teleguide.sim.monitor import SafetyLimits
 from teleguide.sim.rollout import EpisodeRun, run_episode
+from teleguide.teleop.session import SessionConfig
 
 LEVELS = (0.25, 0.5, 0.75)  # shares of the limit the rise is timed from
 AHEAD_S = 0.2  # how far ahead a warning is wanted
-FRAME_S = 0.04  # the frame period (25 fps)
+FRAME_S = SessionConfig().policy_dt  # the frame period (25 fps)
 
 
 def _episode(job: tuple[str, int]) -> tuple[str, float | None, np.ndarray, np.ndarray]:
@@ -81,7 +82,9 @@ def measure(task: str, episodes: int, seed: int, workers: int) -> dict:
         for level in LEVELS:
             below = np.flatnonzero(ratios[before] < level)
             rises[level].append(trip - times[below[-1]] if below.size else trip)
-        ahead.append(_window_peak(times, ratios, trip - AHEAD_S))
+        # The last frame at or before AHEAD_S ahead of the trip (frames on the period grid).
+        frame = np.floor((trip - AHEAD_S) / FRAME_S + 1e-9) * FRAME_S
+        ahead.append(_window_peak(times, ratios, frame))
     peaks = np.concatenate(success_peaks) if success_peaks else np.zeros(0)
     return {"causes": causes, "rises": rises, "ahead": np.array(ahead), "success_peaks": peaks}
 

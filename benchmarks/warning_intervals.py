@@ -43,7 +43,8 @@ def intervals(held: HeldOutRisks, horizon: int, fps: float, seed: int = 0) -> di
     column = {name: k for k, name in enumerate(FIGURES)}
     low, high = np.nanpercentile(draws, [2.5, 97.5], axis=0)
     out = {n: (observed[n], float(low[column[n]]), float(high[column[n]])) for n in COLUMNS}
-    undefined = np.isnan(draws).any(axis=1)
+    targets = [column[n] for n in COLUMNS if n != "logistic_auroc"]  # what the targets read
+    undefined = np.isnan(draws[:, targets]).any(axis=1)
     meets = (
         ~undefined
         & (draws[:, column["time_matched_auroc"]] >= TARGETS["auroc"])

@@ -133,9 +133,32 @@ def test_train_with_two_folds_pools_every_episode_and_score_reads_it(
     rescored = json.loads((out / "metrics_rescored.json").read_text())["cross_validated"]
     for name in FIGURES:
         assert rescored[name] == pytest.approx(block[name], nan_ok=True)
+    assert len(block["fold_time_matched_auroc"]) == 2
+    # Another number of folds holds other episodes out: its folds do not resume these.
+    with pytest.raises(SystemExit):
+        main(["train", "--dataset", str(root), "--labels", str(labels), "--out", str(out),
+              *small, "--folds", "3"])  # fmt: skip
+    assert "trained with other settings" in capsys.readouterr().err
     table = load_benchmark("warning_table").table([out])
     assert "| model | 12 / 4 | cv: combined, 2 folds |" in table
     # The intervals benchmark reads the folds too, and agrees with the block.
     scope, figures = load_benchmark("warning_intervals").model_intervals(out)
     assert scope == "every episode, folds pooled"
     assert figures["time_matched_auroc"][0] == pytest.approx(block["time_matched_auroc"])
+
+
+def test_pooled_folds_may_not_hold_an_episode_twice():
+    from teleguide.errors import CheckpointError
+
+    one = _held([np.zeros(5)], [None], [0.5])
+    with pytest.raises(CheckpointError, match="the same episodes"):
+        HeldOutRisks.pooled([one, one])
+
+
+def test_folds_are_refused_beside_a_skill_split_or_the_validation_split():
+    from teleguide.learn.config import LearnConfig
+
+    with pytest.raises(ConfigError, match="heldout_skill"):
+        LearnConfig(folds=5, heldout_skill="novice")
+    with pytest.raises(ConfigError, match="validation"):
+        LearnConfig(folds=5, split="validation")

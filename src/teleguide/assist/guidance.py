@@ -239,9 +239,10 @@ class GuidanceConfig:
             )
         if not (self.dt_pi > 0 and self.dt_s > 0 and self.watchdog_periods > 0):
             raise ConfigError("GuidanceConfig.dt_pi, dt_s and watchdog_periods must be > 0")
-        if self.anisotropic_full < 0:
+        if not (math.isfinite(self.anisotropic_full) and self.anisotropic_full >= 0):
             raise ConfigError(
-                f"GuidanceConfig.anisotropic_full must be >= 0 rad/s; got {self.anisotropic_full}"
+                "GuidanceConfig.anisotropic_full must be finite and >= 0 rad/s; "
+                f"got {self.anisotropic_full}"
             )
         if self.fixed_g is not None and not 0 <= self.fixed_g <= 1:
             raise ConfigError(f"GuidanceConfig.fixed_g must be in [0, 1]; got {self.fixed_g}")

@@ -12,6 +12,7 @@ left behind and appends after the last finished episode.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -52,8 +53,11 @@ class DatasetWriter:
 
         info = fmt.read_json(self.root / fmt.INFO_PATH)
         if info.get("fps") != self.fps or info.get("features") != self.features:
+            had = info.get("features") or {}
+            differ = sorted(k for k in {*had, *self.features} if had.get(k) != self.features.get(k))
             raise DatasetError(
-                f"{self.root}: an existing dataset with other features or fps; "
+                f"{self.root}: an existing dataset with other features or fps (fps "
+                f"{info.get('fps')} against {self.fps}; features that differ: {differ}); "
                 "write to a new folder or collect the same kind of episodes"
             )
         self.episodes = read_episode_metadata(self.root)
@@ -220,3 +224,15 @@ def _row_stats(row: dict, features: dict) -> dict[str, dict[str, np.ndarray]]:
         }
     except KeyError as missing:
         raise DatasetError(f"episode {row.get('episode_index')}: no statistic {missing}") from None
+
+
+def resumable_features(
+    root: Path, features: dict[str, dict], optional: Iterable[str]
+) -> dict[str, dict]:
+    """``features`` less those of ``optional`` that a dataset already at ``root`` lacks: a
+    collection begun before they were recorded goes on without them."""
+    info = root / fmt.INFO_PATH
+    if not info.exists():
+        return features
+    had = fmt.read_json(info).get("features") or {}
+    return {k: v for k, v in features.items() if k in had or k not in set(optional)}

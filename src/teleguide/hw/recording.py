@@ -30,8 +30,8 @@ import numpy as np
 from teleguide.data import lerobot as fmt
 from teleguide.data.columns import frame_columns, stack_frames
 from teleguide.data.labels import outcome_counts
-from teleguide.data.schema import INTERVENTION, features
-from teleguide.data.writer import DatasetWriter
+from teleguide.data.schema import INTERVENTION, PRECURSORS, features
+from teleguide.data.writer import DatasetWriter, resumable_features
 from teleguide.errors import ConfigError
 from teleguide.hw.labels import LabelKeys, LabelSource, ask_label
 from teleguide.hw.rate import RateReport
@@ -156,11 +156,10 @@ def record_episodes(
             f"RecordingConfig.duration must be at least one frame ({session.policy_dt} s)"
         )
     keys = config.keys
-    writer = DatasetWriter(
-        Path(config.out),
-        round(1 / session.policy_dt),
-        features(None, intervention=config.interventions, precursors=records_precursors(robot)),
-    )
+    wanted = features(None, intervention=config.interventions, precursors=records_precursors(robot))
+    # A station dataset begun before the servo-rate precursors goes on without them.
+    kept = resumable_features(Path(config.out), wanted, PRECURSORS)
+    writer = DatasetWriter(Path(config.out), round(1 / session.policy_dt), kept)
     discarded = sessions = 0
     for number in range(1, config.episodes + 1):
         say(
@@ -198,6 +197,7 @@ def record_episodes(
             )
             if config.interventions:
                 record["takeovers"] = hook.takeovers
+            columns = {k: v for k, v in columns.items() if k in kept or k not in PRECURSORS}
             index = writer.add_episode(columns, config.task, record)
             _write_summary(writer, sessions, discarded)  # kept current: a fault may follow
             say(f"episode {number} written as {index}: {label}")

@@ -213,6 +213,11 @@ class LearnConfig:
             "folds",
             "1 with split 'validation' (the folds hold out every episode, the held-out ones too)",
         )
+        need(
+            self.folds == 1 or self.heldout_skill is None,
+            "folds",
+            "1 with heldout_skill (the folds are stratified over every skill)",
+        )
         need(self.actor_objective in ("q", "awr"), "actor_objective", "q or awr")
         need(self.awr_temperature > 0, "awr_temperature", "> 0")
         need(self.awr_max_weight >= 1, "awr_max_weight", ">= 1")

@@ -17,8 +17,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from teleguide.data.reader import Dataset
-from teleguide.errors import ConfigError
-from teleguide.learn.metrics import early_pairs, lead_time, longest_warning, time_matched_pairs
+from teleguide.errors import CheckpointError, ConfigError
+from teleguide.learn.metrics import (
+    early_pairs,
+    lead_time,
+    longest_warning,
+    time_matched_auroc,
+    time_matched_pairs,
+)
 
 FOLDS_DIR = "folds"  # OUT/folds/<k>: the critic of fold k, trained without its episodes
 DRAWS = 2000  # bootstrap resamples of the episodes (each outcome apart)
@@ -68,9 +74,18 @@ class HeldOutRisks:
     risks: dict[str, list[np.ndarray]]
     thresholds: dict[str, np.ndarray]
 
+    def time_matched_auroc(self, horizon: int, fps: float) -> float:
+        """The configured risk's time-matched AUROC on these episodes."""
+        return time_matched_auroc(self.risks["chosen"], self.failure_frames, horizon, fps)
+
     @staticmethod
     def pooled(parts: list[HeldOutRisks]) -> HeldOutRisks:
-        """The held-out episodes of every fold together."""
+        """The held-out episodes of every fold together; refused where a fold holds an
+        episode another does."""
+        episodes = [e for p in parts for e in p.episodes]
+        if len(set(episodes)) != len(episodes):
+            twice = sorted({e for e in episodes if episodes.count(e) > 1})
+            raise CheckpointError(f"folds that hold the same episodes out: {twice[:10]}")
         return HeldOutRisks(
             episodes=[e for p in parts for e in p.episodes],
             failure_frames=[f for p in parts for f in p.failure_frames],

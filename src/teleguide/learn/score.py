@@ -143,15 +143,24 @@ def score(
     if pooled is not None:  # the cross-validated figures, scored again alike
         block = cross_validated(pooled, config.horizon, target.fps, seed=config.seed)
         metrics["cross_validated"] = block | {
-            "folds": len(list(_folds(model_dir))),
+            "folds": len(_folds(model_dir)),
             "risk": heldout.chosen_risk(config),
         }
     return metrics, fitted
 
 
 def _folds(model_dir: Path | str) -> list[Path]:
-    """The fold checkpoints of a model trained with ``--folds`` (none without)."""
-    return sorted(Path(model_dir, FOLDS_DIR).glob("[0-9]*"), key=lambda p: int(p.name))
+    """The fold checkpoints of a model trained with ``--folds``: the ``K`` its
+    ``metrics.json`` names (none without), each required."""
+    path = Path(model_dir, "metrics.json")
+    block = json.loads(path.read_text()).get("cross_validated") if path.is_file() else None
+    if block is None:
+        return []
+    folds = [Path(model_dir, FOLDS_DIR, str(k)) for k in range(int(block["folds"]))]
+    missing = [str(f) for f in folds if not (f / "config.json").is_file()]
+    if missing:
+        raise CheckpointError(f"{path} names {len(folds)} folds; missing {missing}")
+    return folds
 
 
 def held_out_risks(model_dir: Path | str, config: LearnConfig | None = None) -> HeldOutRisks:

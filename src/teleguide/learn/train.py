@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import importlib.util
-import json
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -20,7 +19,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from teleguide.data.lerobot import write_json
+from teleguide.data.lerobot import write_atomic, write_json
 from teleguide.data.reader import Dataset, load_dataset
 from teleguide.data.schema import ENVIRONMENT
 from teleguide.data.transitions import Transitions, build_transitions
@@ -137,9 +136,15 @@ def train(
     # them is processor-wide state, so it is switched back off afterwards.
     torch.set_flush_denormal(True)
     try:
-        metrics, _ = _train(dataset_dir, out_dir, config, labels, progress)
+        # The folds first: one that cannot resume stops the run before anything is rewritten.
+        block = None
         if config.folds > 1:
-            metrics = _cross_validate(dataset_dir, Path(out_dir), config, labels, progress)
+            block = _cross_validate(dataset_dir, Path(out_dir), config, labels, progress)
+        metrics, _ = _train(dataset_dir, out_dir, config, labels, progress)
+        if block is not None:
+            metrics["cross_validated"] = block
+            text = dumps(metrics, indent=2) + "\n"
+            write_atomic(Path(out_dir) / "metrics.json", lambda tmp: tmp.write_text(text))
         return metrics
     finally:
         torch.set_flush_denormal(False)
@@ -153,8 +158,8 @@ def _cross_validate(
     progress: bool,
 ) -> dict:
     """Train one critic per fold (``OUT/folds/<k>``, the warning alone: no chunk critic,
-    goal or near-term value), pool their held-out risks and add the ``cross_validated``
-    block to ``OUT/metrics.json``; returns the metrics. Each fold resumes as a run does."""
+    goal or near-term value) and pool their held-out risks into ``metrics.json``'s
+    ``cross_validated`` block, which it returns. Each fold resumes as a run does."""
     started = time.perf_counter()
     dataset = load_dataset(dataset_dir, labels=labels)
     folds = assign_folds(dataset, config.folds, config.seed)
@@ -170,13 +175,14 @@ def _cross_validate(
         "folds": len(folds),
         "risk": heldout.chosen_risk(config),
         "fold_episodes": folds,
-        "training_s": time.perf_counter() - started,
+        # Each fold's own figure, its critic alone (the pooled one compares episodes
+        # scored by different critics).
+        "fold_time_matched_auroc": [
+            p.time_matched_auroc(config.horizon, dataset.fps) for p in parts
+        ],
+        "training_s": time.perf_counter() - started,  # this run's (resumed: what was left)
     }
-    path = out / "metrics.json"
-    metrics = json.loads(path.read_text())
-    metrics["cross_validated"] = block
-    path.write_text(dumps(metrics, indent=2) + "\n")
-    return metrics
+    return block
 
 
 def observing_what_is_there(config: LearnConfig, dataset: Dataset, say: bool = True) -> LearnConfig:
@@ -226,6 +232,14 @@ class _Run:
     learner: CQL
     generator: torch.Generator
     step: int  # updates done (more than 0 when resumed)
+    fold: list[int] | None  # a fold's held-out episodes (None: the configured split)
+
+
+def _resume_settings(config: LearnConfig, fold: list[int] | None) -> dict:
+    """What a resumed run must share with the one it continues; a fold's run, its held-out
+    episodes too (another ``--folds``, or a changed dataset, holds out others)."""
+    settings = checkpoint.resume_settings(config)
+    return settings if fold is None else {**settings, "fold_episodes": sorted(fold)}
 
 
 def _setup(
@@ -283,7 +297,7 @@ def _setup(
     generator = torch.Generator(device=device).manual_seed(config.seed)
     state_dir, step = out / "train_state", 0
     if (state_dir / "state.json").exists():
-        settings = checkpoint.resume_settings(config)
+        settings = _resume_settings(config, held)
         step = checkpoint.load_training_state(state_dir, learner, generator, settings)
     return _Run(
         out=out,
@@ -299,6 +313,7 @@ def _setup(
         learner=learner,
         generator=generator,
         step=step,
+        fold=None if held is None else sorted(held),
     )
 
 
@@ -307,7 +322,7 @@ def _loop(run: _Run, config: LearnConfig, progress: bool) -> None:
     TensorBoard) every ``log_every``, the resumable state every ``save_every``."""
     data = _tensors(run.train_t, run.model, config)
     log_path, state_dir = run.out / "losses.csv", run.out / "train_state"
-    settings = checkpoint.resume_settings(config)
+    settings = _resume_settings(config, run.fold)
     if run.step == 0 or not log_path.exists():
         with open(log_path, "w", newline="") as f:
             csv.writer(f).writerow(LOSS_COLUMNS)

@@ -31,11 +31,10 @@ import numpy as np
 from tqdm import tqdm
 
 from teleguide.data.labels import outcome_counts
-from teleguide.data.lerobot import INFO_PATH, read_json
 from teleguide.data.recording import EpisodeOutcome, Recording, camera_frames
 from teleguide.data.schema import PRECURSORS, features, image_key
 from teleguide.data.video import video_feature
-from teleguide.data.writer import DatasetWriter
+from teleguide.data.writer import DatasetWriter, resumable_features
 from teleguide.errors import ConfigError, DatasetError, check_name
 from teleguide.sim.cameras import CameraConfig, gl_backend, time_rendering
 from teleguide.sim.episode import Episode, episode_frames, episode_record
@@ -253,9 +252,8 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
         precursors=True,
     )
     # A collection begun before the servo-rate precursors were recorded goes on without.
-    info = out / INFO_PATH
-    unrecorded = set(PRECURSORS) - set(read_json(info)["features"]) if info.exists() else set()
-    dataset_features = {k: v for k, v in dataset_features.items() if k not in unrecorded}
+    dataset_features = resumable_features(out, dataset_features, PRECURSORS)
+    unrecorded = set(PRECURSORS) - set(dataset_features)
     writer = DatasetWriter(out, fps, dataset_features)
     # Episodes record their exploration themselves; a folder keeps one setting.
     _check_made_by(out, writer.episodes, {**made_by, **config.exploration.record()})
