@@ -119,7 +119,13 @@ class GuidanceConfig:
     # With the anisotropic law: the leader correction's size (rad/s, per arm) at which it
     # resists at full K_v; a smaller one resists in proportion (a weak, uncertain slope
     # asks less firmly). 0: full wherever there is a correction (the direction alone).
-    anisotropic_full: float = 0.0
+    # 0.08: about the size of the goal value's correction at its cap (its median on cup's
+    # validation frames, 0.07-0.08). On the validation pairs (seeds 70000-70079, models of
+    # the watched collections) full resistance everywhere cost pen +2.1 s a trial, where
+    # the goal value's slope is weak and asks on 80% of the frames; at 0.08 pen's paired
+    # time is +0.5 s, pooled +0.25 s against +0.77 s, with 32 rescued and 16 lost against
+    # 32 and 14 (docs/results/interventions.md).
+    anisotropic_full: float = 0.08
     risk: RiskSource = "none"  # what sets the intensity g (module docstring)
     direction: Direction = "value_gradient"
     # Slope of g per unit of logit of the warning above its alarm: g reaches 0.46 at odds
