@@ -6,8 +6,8 @@ time-out. This script scores each model's episodes with its configured risk (ref
 in training, threshold included): its held-out (or validation) episodes, or, for a model
 trained with ``--folds``, every episode, each by the critic of the fold that held it out.
 It prints, per cause, how many failures there were, the share warned at least 0.5 s ahead
-with its 95% interval (Wilson's, over episodes), and the median lead; and the share of
-successes warned for longer than 0.5 s.
+(``--lead-s``) with its 95% interval (Wilson's, over episodes), and the median lead; and
+the share of successes warned for longer than 0.5 s.
 
     python benchmarks/warning_causes.py runs/warn/models/peg_insert runs/warn/models/box_open
 """
@@ -73,21 +73,22 @@ def _share(hits: int, n: int) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("models", nargs="+", type=Path, help="checkpoint folders")
+    parser.add_argument("--lead-s", type=float, default=LEAD_S, help="warned this far ahead (s)")
     args = parser.parse_args()
-    print(
-        f"| model | cause | episodes | warned >= {LEAD_S} s ahead (share [95%]) | median lead (s) |"
-    )
+    warned = f"warned >= {args.lead_s} s ahead (share [95%])"
+    print(f"| model | cause | episodes | {warned} | median lead (s) |")
     print("|---|---|---|---|---|")
     for model_dir in args.models:
+        name = f"{model_dir.parent.name}/{model_dir.name}"  # runs/x/<set>/<task>: both
         leads, alarms = by_cause(model_dir)
         for cause, values in sorted(leads.items()):
-            ahead = sum(v >= LEAD_S for v in values)
+            ahead = sum(v >= args.lead_s for v in values)
             median = float(np.median(values))
             cells = f"{len(values)} | {_share(ahead, len(values))} | {median:.2f}"
-            print(f"| {model_dir.name} | {cause} | {cells} |")
+            print(f"| {name} | {cause} | {cells} |")
         label = f"(successes; warned > {FALSE_ALARM_S} s)"
         alarmed = _share(sum(alarms), len(alarms))
-        print(f"| {model_dir.name} | {label} | {len(alarms)} | {alarmed} | - |")
+        print(f"| {name} | {label} | {len(alarms)} | {alarmed} | - |")
 
 
 if __name__ == "__main__":

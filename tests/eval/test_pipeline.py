@@ -30,6 +30,10 @@ def demo(tmp_path_factory, tiny_learn):
 
 def test_every_output_exists_and_parses(demo):
     out, data = demo
+    from teleguide.data.reader import load_dataset
+    from teleguide.data.schema import INTERVENTION
+
+    assert INTERVENTION in load_dataset(out / "data" / TASKS[0]).features  # watched
     ev = out / "evaluate"
     results = _strict_json((ev / "results.json").read_text())
     assert results == finite_or_none(data)  # NaN in memory is null on disk

@@ -28,6 +28,10 @@ class PipelineConfig:
     methods: tuple[str, ...] = ("human", "gello", "vr", "factr", "ours")
     # With the goal value, which ours's direction follows (GuidanceConfig.gradient_value).
     learn: LearnConfig = LearnConfig(steps=2000, bf16=True, save_every=500)
+    # Who watches the collection and may take the leaders over (CollectConfig.intervene):
+    # the chosen ours learns from collections an expert watched (its held-out runs,
+    # docs/results/interventions.md). None: the operators alone.
+    intervene: str | None = "expert"
     seed: int = 0
     out: Path = Path("runs/demo")
     workers: int = 2
@@ -48,7 +52,11 @@ def run_pipeline(config: PipelineConfig, progress: bool = True) -> dict:
     out = Path(config.out)
     start = time.perf_counter()
     for i, task in enumerate(config.tasks):
-        print(f"[collect] {task}: {config.episodes} episodes, mixed operators, factr", flush=True)
+        watched = f", an {config.intervene} watching" if config.intervene else ""
+        print(
+            f"[collect] {task}: {config.episodes} episodes, mixed operators, factr{watched}",
+            flush=True,
+        )
         collect(
             CollectConfig(
                 task=task,
@@ -58,6 +66,7 @@ def run_pipeline(config: PipelineConfig, progress: bool = True) -> dict:
                 seed=config.seed + 10_000 * i,
                 out=out / "data" / task,
                 workers=config.workers,
+                intervene=config.intervene,
             ),
             progress=progress,
         )
