@@ -176,22 +176,8 @@ class GoalValue:
         self.inputs = np.asarray(inputs, dtype=np.intp)
         self.radius = float(radius)  # m: it was fitted where a part is this near its goal
         self._mean, self._std = w["mean"], w["std"]
-        members = sorted({k.split(".")[0] for k in w if k.startswith("net")})
-        if not members or w[f"{members[0]}.0.weight"].shape[1] != len(self.inputs):
-            raise CheckpointError(
-                f"goal value reads {len(self.inputs)} inputs; its {len(members)} networks' "
-                "first layers take another number"
-            )
-        # The members side by side, so that one observation is a dozen NumPy calls deep:
-        # the first layers as one (in, members * hidden) matrix, the second as a stack of
-        # (hidden, hidden), the heads as rows (members, hidden).
-        self._members = len(members)
-        self._first = np.concatenate([w[f"{m}.0.weight"].T for m in members], axis=1)
-        self._first_b = np.concatenate([w[f"{m}.0.bias"] for m in members])
-        self._second = np.stack([w[f"{m}.2.weight"].T for m in members])
-        self._second_b = np.stack([w[f"{m}.2.bias"][None] for m in members])
-        self._head = np.stack([w[f"{m}.4.weight"][0] for m in members])
-        self._head_b = np.array([w[f"{m}.4.bias"][0] for m in members])[:, None]
+        # Its members side by side, one success logit each.
+        self._nets = _Ensemble(w, "net", len(self.inputs), "goal value")
 
     @classmethod
     def load(cls, directory: Path | str, near: bool = False) -> GoalValue | None:
@@ -218,13 +204,10 @@ class GoalValue:
         """The success probability of each row of raw goal-frame positions (B, inputs):
         the observations' entries at :attr:`inputs`."""
         x = (np.asarray(inputs, dtype=np.float64) - self._mean) / self._std
-        z1 = x @ self._first + self._first_b  # (B, members * hidden)
-        h = (z1 * _sigmoid(z1)).reshape(len(x), self._members, -1).transpose(1, 0, 2)
-        z2 = np.matmul(h, self._second) + self._second_b  # (members, B, hidden)
-        logit = np.matmul(z2 * _sigmoid(z2), self._head[:, :, None])[..., 0] + self._head_b
+        logit = self._nets.outputs(x)[..., 0]  # (members, B)
         # The members' mean, as np.mean computes it (a sum, then a division by the count)
         # without its Python wrapper.
-        return np.add.reduce(_sigmoid(logit), axis=0) / self._members
+        return np.add.reduce(_sigmoid(logit), axis=0) / self._nets.members
 
 
 class _Ensemble:
