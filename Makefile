@@ -8,7 +8,8 @@ STAMP := $(VENV)/.installed
 # extra, pure Python) come too: the hardware tests drive them against fakes; and PyAV
 # (the video extra, with FFmpeg inside), which the camera tests encode and decode with;
 # and rerun (the viz extra, with tensorboard, neither of which pulls torch), which the
-# replay tests write and read recordings with.
+# replay tests write and read recordings with; and Ray (the ray extra, its core alone),
+# which the cluster tests start a local cluster of.
 TORCH := torch==2.13.0
 
 .PHONY: setup demo test lint format bench clean
@@ -17,7 +18,7 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet "$(TORCH)"
-	$(BIN)/python -m pip install --quiet -e ".[dev,hw,video,viz]" "$(TORCH)"
+	$(BIN)/python -m pip install --quiet -e ".[dev,hw,video,viz,ray]" "$(TORCH)"
 	touch $(STAMP)
 
 setup: $(STAMP)

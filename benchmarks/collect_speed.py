@@ -10,6 +10,11 @@ With ``--cameras front --image-size 128x96`` each repeat runs the same seeds twi
 without images and then rendering and encoding those cameras into video features, and
 prints both factors and their ratio; the last two lines read ``real-time factor without
 images: <x>`` and ``real-time factor with images: <y>``.
+
+With ``--backend ray`` each repeat runs the same seeds on the process pool and on a local
+Ray cluster, ``--workers`` processes each (all the machine's cores by default), alternated;
+it prints the cluster's start-up time, both factors and Ray's throughput as a share of the
+pool's (the goal: within 15%). The last line reads ``ray throughput over pool: <x>``.
 """
 
 from __future__ import annotations
@@ -39,7 +44,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--cameras", nargs="*", default=[], help="e.g. front left_wrist")
     parser.add_argument("--image-size", type=image_size, default=(128, 96), help="WxH")
+    parser.add_argument(
+        "--backend", choices=("pool", "ray"), default="pool", help="ray: pool and Ray side by side"
+    )
+    parser.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
     args = parser.parse_args()
+    if args.backend == "ray":
+        compare_backends(args)
+        return
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     print(f"task {args.task}, method {args.method}, operators {args.operators}")
@@ -71,6 +83,32 @@ def main() -> None:
     print(f"real-time factor with images: {with_images:.1f}")
 
 
+def compare_backends(args: argparse.Namespace) -> None:
+    """The same collection on the process pool and on a local Ray cluster, alternated."""
+    from teleguide.sim.workers import connect_ray
+
+    base = CollectConfig(
+        task=args.task,
+        method=args.method,
+        episodes=args.episodes,
+        operators=args.operators,
+        seed=0,
+        workers=args.workers,
+    )
+    start = time.perf_counter()
+    connect_ray("local", args.workers)
+    print(f"ray start-up: {time.perf_counter() - start:.1f} s (a local cluster of {args.workers})")
+    settings = {"pool": base, "ray": replace(base, backend="ray")}
+    factors: dict[str, list[float]] = {name: [] for name in settings}
+    for repeat in range(args.repeats):
+        for name, config in settings.items():
+            factors[name].append(run(config, f"run {repeat + 1}, {name}"))
+    pool, ray = (float(np.median(f)) for f in factors.values())
+    print(f"real-time factor, pool: {pool:.1f}")
+    print(f"real-time factor, ray: {ray:.1f}")
+    print(f"ray throughput over pool: {ray / pool:.2f}")
+
+
 def image_size(text: str) -> tuple[int, int]:
     """``128x96`` as (width, height)."""
     try:
@@ -89,7 +127,7 @@ def run(config: CollectConfig, name: str) -> float:
     simulated = summary["simulated_seconds"]
     print(
         f"{name}: {summary['episodes']} episodes ({summary['successes']} successes), "
-        f"simulated {simulated:.0f} s, wall {wall:.0f} s on one core, "
+        f"simulated {simulated:.0f} s, wall {wall:.0f} s on {config.workers} worker(s), "
         f"{wall / summary['episodes']:.2f} s per episode, {simulated / wall:.1f}x"
     )
     return simulated / wall

@@ -7,6 +7,9 @@ inside the fake buses taken out (on hardware that is the wire's), so what is lef
 host's work: the SDK's packet handling, the conversions, gravity compensation and force
 feedback, and the session. The loop keeps wall-clock time with the rate keeper, as on
 hardware (the followers' threads run while it sleeps). The budget is the 2 ms period.
+Beside it, the part of that work the servo-rate precursors take (the session's window of
+contact torques and tracking errors, each tick, and its close, each frame), timed inside
+the same ticks.
 
     .venv/bin/python benchmarks/hw_loop.py --ticks 5000
 """
@@ -64,6 +67,11 @@ def main() -> None:
         couplings=platform.couplings,
         advance=timed(keeper),  # on wall-clock time, as on hardware
     )
+    # The precursors' share: the window's update each tick, its close each frame.
+    window: list[float] = []
+    closes: list[float] = []
+    for name, times in (("_watch", window), ("_close_window", closes)):
+        setattr(session, name, _timed_into(getattr(session, name), times))
     work = np.zeros(args.ticks)
     try:
         for k in range(args.ticks):
@@ -79,7 +87,26 @@ def main() -> None:
     print(f"work per tick: p50 {ms[0]}, p99 {ms[1]}, max {ms[2]}")
     print(f"budget {BUDGET * 1e3:.1f} ms: {'within' if p99 <= BUDGET else 'OVER'}")
     print("rate keeper:", keeper.report().line(BUDGET))
+    w50, w99 = np.quantile(window, [0.5, 0.99]) * 1e6
+    c50, c99 = np.quantile(closes, [0.5, 0.99]) * 1e6
+    share = (np.sum(window) + np.sum(closes)) / work.sum()
+    print(f"precursor window per tick: p50 {w50:.1f} us, p99 {w99:.1f} us")
+    print(f"precursor close per frame: p50 {c50:.1f} us, p99 {c99:.1f} us ({len(closes)} frames)")
+    print(f"precursors' share of the work: {share:.1%}")
     print(f"tick p99 ms: {p99 * 1e3:.3f}")
+
+
+def _timed_into(inner, times: list[float]):
+    """``inner``, each call's duration appended to ``times`` (s)."""
+
+    def call(*a):
+        start = time.perf_counter()
+        try:
+            return inner(*a)
+        finally:
+            times.append(time.perf_counter() - start)
+
+    return call
 
 
 if __name__ == "__main__":

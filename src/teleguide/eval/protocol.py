@@ -17,7 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import multiprocessing as mp
+from collections.abc import Mapping
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
@@ -34,6 +34,7 @@ from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import load_model, run_episode
 from teleguide.sim.tasks import TASKS, get_task, paper_tasks
+from teleguide.sim.workers import Backend, check_backend, results
 from teleguide.strict_json import dumps
 from teleguide.teleop.registry import METHODS, get_method
 
@@ -53,7 +54,12 @@ class EvalConfig:
     seed: int = EVAL_SEED  # trial i's operator and initial state come from seed + i
     skills: tuple[str, ...] = ("intermediate", "novice")  # trial i: skills[i % len]
     out: Path = Path("runs/evaluate")
-    workers: int = 2  # processes
+    workers: int = 2  # processes (trials at once, on Ray)
+    # Where the trials run: "pool", processes on this machine; "ray", a Ray cluster (the
+    # ray extra; teleguide.sim.workers), joined at ray_address ("auto": the one this machine
+    # belongs to, else a local one of `workers` CPUs). The trials are the same.
+    backend: Backend = "pool"
+    ray_address: str = "auto"  # with ray: "auto", "local" or a cluster's HOST:PORT
     guidance: GuidanceConfig = GuidanceConfig()  # Algorithm 2's gains for assisted methods
     # 1/s, every operator's yield to a felt cue (OperatorParams.cue_yield): a population
     # for sensitivity studies; 0, the presets' value, leaves the operators as drawn.
@@ -75,6 +81,7 @@ class EvalConfig:
             check_name("method", method, METHODS)
         for skill in self.skills:
             check_name("skill", skill, SKILLS)
+        check_backend(self.backend)
         if not (self.tasks and self.methods and self.skills):
             raise ConfigError("EvalConfig needs at least one task, method and skill")
         if not (math.isfinite(self.time_limit) and self.time_limit > 0):
@@ -316,18 +323,22 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
                 jobs.append(job)
     total = len(config.tasks) * len(config.methods) * config.trials
     bar = tqdm(total=total, initial=total - len(jobs), desc="evaluate", disable=not progress)
-    pool = (
-        None
-        if config.workers == 1 or len(jobs) <= 1
-        else mp.get_context("spawn").Pool(min(config.workers, len(jobs)))
-    )
-    results = map(run_trial, jobs) if pool is None else pool.imap_unordered(run_trial, jobs)
     recording: AbstractContextManager[Recording | None] = (
         nullcontext() if config.record is None else Recording(config.record, f"evaluate-{out.name}")
     )
+    finished = results(
+        run_trial,
+        jobs,
+        config.workers,
+        config.backend,
+        config.ray_address,
+        ordered=False,
+        models=[str(path) for path in models.values() if path is not None],
+        relocate=_relocated,
+    )
     try:
-        with open(log, "a") as f, recording as recorder:
-            for record, frames in results:
+        with finished as trials, open(log, "a") as f, recording as recorder:
+            for record, frames in trials:
                 model_id, guidance_id = made_by[record.task, record.method]
                 record = replace(record, model=model_id, guidance=guidance_id, code=code)
                 f.write(dumps(asdict(record)) + "\n")
@@ -338,10 +349,12 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
                 bar.update()
     finally:
         bar.close()
-        if pool is not None:
-            pool.terminate()
-            pool.join()
     return [done[key] for key in wanted]
+
+
+def _relocated(job: TrialJob, copies: Mapping[str, str]) -> TrialJob:
+    """``job`` with its checkpoint read from a Ray worker's copy."""
+    return job if job.model is None else replace(job, model=copies[job.model])
 
 
 def _record(recorder: Recording, record: TrialRecord, frames: TrialFrames) -> None:

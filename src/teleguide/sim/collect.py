@@ -19,9 +19,8 @@ recording (:mod:`teleguide.data.recording`), cameras included.
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
 import time
-from collections.abc import Iterator
+from collections.abc import Mapping
 from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +44,7 @@ from teleguide.sim.rollout import run_episode
 from teleguide.sim.scene import SceneConfig, build_follower_scene
 from teleguide.sim.tasks import TASKS, get_task
 from teleguide.sim.tasks.base import Task
+from teleguide.sim.workers import Backend, check_backend, results
 from teleguide.strict_json import dumps
 from teleguide.teleop.methods import ExplorationConfig
 from teleguide.teleop.registry import METHODS, get_method
@@ -63,7 +63,12 @@ class CollectConfig:
     operators: str = "mixed"  # a skill (expert, intermediate, novice) or "mixed"
     seed: int = 0  # episode i uses seed + i, whatever the number of workers
     out: Path = Path("runs/collect")  # the dataset folder; an existing one is resumed
-    workers: int = 1  # processes
+    workers: int = 1  # processes (episodes at once, on Ray)
+    # Where the episodes run: "pool", processes on this machine; "ray", a Ray cluster
+    # (the ray extra; teleguide.sim.workers), joined at ray_address ("auto": the one this
+    # machine belongs to, else a local one of `workers` CPUs). The dataset is the same.
+    backend: Backend = "pool"
+    ray_address: str = "auto"  # with ray: "auto", "local" or a cluster's HOST:PORT
     model: Path | None = None  # checkpoint for the assisted methods (ours, ablations)
     # Nm, exploration torque on the leaders (ExplorationConfig); 0 collects without.
     explore_std: float = 0.0
@@ -106,6 +111,7 @@ class CollectConfig:
         check_name("task", self.task, TASKS)
         check_name("method", self.method, METHODS)
         check_name("operators", self.operators, POPULATIONS)
+        check_backend(self.backend)
         if self.episodes < 1 or self.workers < 1 or self.seed < 0:
             raise ConfigError(
                 f"CollectConfig needs episodes and workers >= 1 and seed >= 0; got "
@@ -150,6 +156,12 @@ def _run(
         intervention=intervention,
     )
     return episode_frames(episode), episode_record(episode, operators)
+
+
+def _relocated(job: tuple, copies: Mapping[str, str]) -> tuple:
+    """``job`` with its checkpoint read from a Ray worker's copy."""
+    model = job[4]
+    return (*job[:4], None if model is None else Path(copies[str(model)]), *job[5:])
 
 
 def _video_features(task: Task, cameras: CameraConfig, fps: int, show: bool) -> dict[str, dict]:
@@ -269,18 +281,21 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
         desc=f"{config.task}/{config.method}",
         disable=not progress,
     )
-    results: Iterator[tuple[dict[str, np.ndarray], dict]]
-    if config.workers == 1 or len(jobs) <= 1:
-        results, pool = map(_run, jobs), None
-    else:
-        pool = mp.get_context("spawn").Pool(min(config.workers, len(jobs)))
-        results = pool.imap(_run, jobs)  # in order: the dataset's episodes follow the seeds
     recording: AbstractContextManager[Recording | None] = (
         nullcontext() if config.record is None else Recording(config.record, f"collect-{out.name}")
     )
+    finished = results(  # in order: the dataset's episodes follow the seeds
+        _run,
+        jobs,
+        config.workers,
+        config.backend,
+        config.ray_address,
+        models=[] if config.model is None else [str(config.model)],
+        relocate=_relocated,
+    )
     try:
-        with recording as recorder:
-            for frames, record in results:
+        with finished as episodes, recording as recorder:
+            for frames, record in episodes:
                 start = time.perf_counter()
                 frames = {k: v for k, v in frames.items() if k not in unrecorded}
                 writer.add_episode(frames, task.description, {**record, **made_by})
@@ -297,9 +312,6 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
                 bar.set_postfix(success=sum(e["outcome"] == "success" for e in writer.episodes))
     finally:
         bar.close()
-        if pool is not None:
-            pool.terminate()
-            pool.join()
     summary = summarize(writer.episodes)
     summary.update(
         task=config.task, method=config.method, operators=config.operators, seed=config.seed
