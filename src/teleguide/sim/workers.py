@@ -17,6 +17,7 @@ starts one; anything else is the address of a cluster to join.
 from __future__ import annotations
 
 import atexit
+import hashlib
 import importlib.util
 import multiprocessing as mp
 import os
@@ -138,8 +139,10 @@ def _ray_results(
     connect_ray(address, workers)
     task: Any = ray.remote(max_retries=RAY_RETRIES)(_on_worker)
     # Inside a list, the reference reaches the worker unresolved: it fetches the
-    # checkpoints only when it has not got them yet.
-    packed = [ray.put(_pack(models))] if models else []
+    # checkpoints only when it holds no copy of these bytes yet (a sweep's points share
+    # one copy).
+    files = _pack(models) if models else {}
+    packed = [(_content_key(files), ray.put(files))] if models else []
     pending: deque = deque()
     queue = iter(jobs)
     window = IN_FLIGHT_PER_WORKER * workers
@@ -185,7 +188,17 @@ def _pack(models: Sequence[str]) -> dict[str, dict[str, bytes]]:
     return packed
 
 
-# On a worker: its copies of the checkpoints, by object reference, and its code's
+def _content_key(packed: Mapping[str, Mapping[str, bytes]]) -> str:
+    """A hash of the packed checkpoints, paths, names and bytes."""
+    digest = hashlib.sha256()
+    for folder, files in sorted(packed.items()):
+        for name, data in sorted(files.items()):
+            digest.update(f"{folder}/{name}:{len(data)}:".encode())
+            digest.update(data)
+    return digest.hexdigest()
+
+
+# On a worker: its copies of the checkpoints, by the hash of their bytes, and its code's
 # fingerprint (computed once per process).
 _COPIES: dict[str, dict[str, str]] = {}
 _CODE: list[str] = []
@@ -197,17 +210,17 @@ def _on_worker(
     """One job on a Ray worker: its checkpoints from local copies; the worker's code
     fingerprint beside the result."""
     if packed and relocate is not None:
-        job = relocate(job, _local_copies(packed[0]))
+        job = relocate(job, _local_copies(*packed[0]))
     if not _CODE:
         _CODE.append(code_fingerprint())
     return _CODE[0], run(job)
 
 
-def _local_copies(reference: Any) -> dict[str, str]:
-    """{driver path: this worker's copy} of the checkpoints behind ``reference``."""
+def _local_copies(key: str, reference: Any) -> dict[str, str]:
+    """{driver path: this worker's copy} of the checkpoints behind ``reference``, whose
+    bytes hash to ``key``."""
     import ray
 
-    key = reference.hex()
     if key not in _COPIES:
         root = Path(tempfile.mkdtemp(prefix="teleguide-models-"))
         atexit.register(shutil.rmtree, root, True)
