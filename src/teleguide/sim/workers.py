@@ -23,7 +23,6 @@ import multiprocessing as mp
 import os
 import shutil
 import tempfile
-from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -34,9 +33,6 @@ from teleguide.sim.provenance import code_fingerprint
 
 Backend = Literal["pool", "ray"]
 BACKENDS: tuple[Backend, ...] = get_args(Backend)
-# Jobs in flight per worker on Ray: enough that a worker never waits for the driver to
-# take a result, few enough that finished episodes do not pile up in the object store.
-IN_FLIGHT_PER_WORKER = 4
 # Ray reruns a task whose worker process died this many times before the run fails.
 RAY_RETRIES = 3
 
@@ -143,25 +139,29 @@ def _ray_results(
     # one copy).
     files = _pack(models) if models else {}
     packed = [(_content_key(files), ray.put(files))] if models else []
-    pending: deque = deque()
-    queue = iter(jobs)
-    window = IN_FLIGHT_PER_WORKER * workers
     code = code_fingerprint()
+    queue = enumerate(jobs)
+    running: dict[Any, int] = {}  # a running task's reference -> its job's index
+    # Finished out of order, held until those before them are taken (ordered).
+    finished: dict[int, Result] = {}
 
     def submit() -> None:
-        for job in queue:
-            pending.append(task.remote(run, job, relocate, packed))
+        for i, job in queue:  # the next job, if any
+            running[task.remote(run, job, relocate, packed)] = i
             return
 
     def gather() -> Iterator[Result]:
-        for _ in range(window):
+        # `workers` tasks at once, whatever the cluster's size: a new one as one ends.
+        for _ in range(workers):
             submit()
-        while pending:
-            if ordered:
-                ref = pending.popleft()
-            else:
-                (ref,), _ = ray.wait(list(pending), num_returns=1)
-                pending.remove(ref)
+        taken = 0
+        while running or finished:
+            if ordered and taken in finished:
+                taken += 1
+                yield finished.pop(taken - 1)
+                continue
+            (ref,), _ = ray.wait(list(running), num_returns=1)
+            i = running.pop(ref)
             theirs, result = ray.get(ref)
             if theirs != code:
                 raise ConfigError(
@@ -169,12 +169,15 @@ def _ray_results(
                     f"{code}): install this checkout on every node"
                 )
             submit()
-            yield result
+            if ordered:
+                finished[i] = result
+            else:
+                yield result
 
     try:
         yield gather()
     finally:
-        for ref in pending:
+        for ref in running:
             ray.cancel(ref, force=True)
 
 
