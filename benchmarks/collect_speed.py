@@ -55,23 +55,13 @@ def main() -> None:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     print(f"task {args.task}, method {args.method}, operators {args.operators}")
-    base = CollectConfig(
-        task=args.task,
-        method=args.method,
-        episodes=args.episodes,
-        operators=args.operators,
-        seed=0,
-        image_size=args.image_size,
-    )
+    base = _config(args, image_size=args.image_size)
     settings = {"": base}
     if args.cameras:
         width, height = args.image_size
         label = f"with {' '.join(args.cameras)} at {width}x{height}"
         settings = {"without images": base, label: replace(base, cameras=tuple(args.cameras))}
-    factors: dict[str, list[float]] = {name: [] for name in settings}
-    for repeat in range(args.repeats):
-        for name, config in settings.items():  # alternated: both see the same machine
-            factors[name].append(run(config, f"run {repeat + 1}{', ' if name else ''}{name}"))
+    factors = _alternate(settings, args.repeats)
     goal = 10 if args.task == "peg_insert" else 5
     print(f"goal: >= {goal}x real time (median of the runs)")
     if not args.cameras:
@@ -87,26 +77,37 @@ def compare_backends(args: argparse.Namespace) -> None:
     """The same collection on the process pool and on a local Ray cluster, alternated."""
     from teleguide.sim.workers import connect_ray
 
-    base = CollectConfig(
+    base = _config(args, workers=args.workers)
+    start = time.perf_counter()
+    connect_ray("local", args.workers)
+    print(f"ray start-up: {time.perf_counter() - start:.1f} s (a local cluster of {args.workers})")
+    factors = _alternate({"pool": base, "ray": replace(base, backend="ray")}, args.repeats)
+    pool, ray = (float(np.median(f)) for f in factors.values())
+    print(f"real-time factor, pool: {pool:.1f}")
+    print(f"real-time factor, ray: {ray:.1f}")
+    print(f"ray throughput over pool: {ray / pool:.2f}")
+
+
+def _config(args: argparse.Namespace, **changes) -> CollectConfig:
+    """The collection the command line asks for, seeds from 0."""
+    return CollectConfig(
         task=args.task,
         method=args.method,
         episodes=args.episodes,
         operators=args.operators,
         seed=0,
-        workers=args.workers,
+        **changes,
     )
-    start = time.perf_counter()
-    connect_ray("local", args.workers)
-    print(f"ray start-up: {time.perf_counter() - start:.1f} s (a local cluster of {args.workers})")
-    settings = {"pool": base, "ray": replace(base, backend="ray")}
+
+
+def _alternate(settings: dict[str, CollectConfig], repeats: int) -> dict[str, list[float]]:
+    """Each setting's real-time factor per repeat, the settings alternated within each
+    repeat so that all see the same machine."""
     factors: dict[str, list[float]] = {name: [] for name in settings}
-    for repeat in range(args.repeats):
+    for repeat in range(repeats):
         for name, config in settings.items():
-            factors[name].append(run(config, f"run {repeat + 1}, {name}"))
-    pool, ray = (float(np.median(f)) for f in factors.values())
-    print(f"real-time factor, pool: {pool:.1f}")
-    print(f"real-time factor, ray: {ray:.1f}")
-    print(f"ray throughput over pool: {ray / pool:.2f}")
+            factors[name].append(run(config, f"run {repeat + 1}{', ' if name else ''}{name}"))
+    return factors
 
 
 def image_size(text: str) -> tuple[int, int]:

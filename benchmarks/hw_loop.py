@@ -46,14 +46,7 @@ def main() -> None:
     outside = [0.0]
 
     def timed(inner):
-        def call(*a):
-            start = time.perf_counter()
-            try:
-                return inner(*a)
-            finally:
-                outside[0] += time.perf_counter() - start
-
-        return call
+        return _timed(inner, lambda seconds: outside.__setitem__(0, outside[0] + seconds))
 
     for bus in buses.values():
         bus.write, bus.read = timed(bus.write), timed(bus.read)  # type: ignore[method-assign]
@@ -71,7 +64,7 @@ def main() -> None:
     window: list[float] = []
     closes: list[float] = []
     for name, times in (("_watch", window), ("_close_window", closes)):
-        setattr(session, name, _timed_into(getattr(session, name), times))
+        setattr(session, name, _timed(getattr(session, name), times.append))
     work = np.zeros(args.ticks)
     try:
         for k in range(args.ticks):
@@ -96,15 +89,15 @@ def main() -> None:
     print(f"tick p99 ms: {p99 * 1e3:.3f}")
 
 
-def _timed_into(inner, times: list[float]):
-    """``inner``, each call's duration appended to ``times`` (s)."""
+def _timed(inner, on_time):
+    """``inner``, each call's duration (s) handed to ``on_time``."""
 
     def call(*a):
         start = time.perf_counter()
         try:
             return inner(*a)
         finally:
-            times.append(time.perf_counter() - start)
+            on_time(time.perf_counter() - start)
 
     return call
 

@@ -8,6 +8,8 @@ import json
 import numpy as np
 import pytest
 
+from teleguide.data.reader import load_dataset
+from teleguide.data.schema import INTERVENTION
 from teleguide.errors import ConfigError, UnknownNameError
 from teleguide.eval.pipeline import PipelineConfig, run_pipeline
 from teleguide.eval.protocol import EvalConfig, evaluate
@@ -30,9 +32,6 @@ def demo(tmp_path_factory, tiny_learn):
 
 def test_every_output_exists_and_parses(demo):
     out, data = demo
-    from teleguide.data.reader import load_dataset
-    from teleguide.data.schema import INTERVENTION
-
     assert INTERVENTION in load_dataset(out / "data" / TASKS[0]).features  # watched
     ev = out / "evaluate"
     results = _strict_json((ev / "results.json").read_text())

@@ -201,10 +201,8 @@ def _content_key(packed: Mapping[str, Mapping[str, bytes]]) -> str:
     return digest.hexdigest()
 
 
-# On a worker: its copies of the checkpoints, by the hash of their bytes, and its code's
-# fingerprint (computed once per process).
+# On a worker: its copies of the checkpoints, by the hash of their bytes.
 _COPIES: dict[str, dict[str, str]] = {}
-_CODE: list[str] = []
 
 
 def _on_worker(
@@ -214,9 +212,7 @@ def _on_worker(
     fingerprint beside the result."""
     if packed and relocate is not None:
         job = relocate(job, _local_copies(*packed[0]))
-    if not _CODE:
-        _CODE.append(code_fingerprint())
-    return _CODE[0], run(job)
+    return code_fingerprint(), run(job)  # cached: computed once per process
 
 
 def _local_copies(key: str, reference: Any) -> dict[str, str]:
