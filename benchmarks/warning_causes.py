@@ -7,9 +7,12 @@ in training, threshold included): its held-out (or validation) episodes, or, for
 trained with ``--folds``, every episode, each by the critic of the fold that held it out.
 It prints, per cause, how many failures there were, the share warned at least 0.5 s ahead
 (``--lead-s``) with its 95% interval (Wilson's, over episodes), and the median lead; and
-the share of successes warned for longer than 0.5 s.
+the share of successes warned for longer than 0.5 s. ``--score`` reads one of the
+references on the same folds instead (``time_alone``: the elapsed time; ``logistic``), to
+tell a cause that no state precedes from one that the warning's inputs miss.
 
     python benchmarks/warning_causes.py runs/warn/models/peg_insert runs/warn/models/box_open
+    python benchmarks/warning_causes.py runs/cv/base/pen_uncap --score time_alone
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from teleguide.learn.folds import SCORES
 from teleguide.learn.metrics import lead_time, longest_warning
 from teleguide.learn.score import fold_risks, held_out_risks, load_trained
 
@@ -40,9 +44,10 @@ def wilson(hits: int, n: int) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def by_cause(model_dir: Path) -> tuple[dict[str, list[float]], list[bool]]:
+def by_cause(model_dir: Path, score: str = "chosen") -> tuple[dict[str, list[float]], list[bool]]:
     """Each failure cause's leads (s) and each success's alarm, on the scored episodes
-    (every episode, folds pooled, for a model trained with ``--folds``)."""
+    (every episode, folds pooled, for a model trained with ``--folds``), by the
+    configured risk or the reference ``score``."""
     trained = load_trained(model_dir)
     held = fold_risks(model_dir) or held_out_risks(model_dir)
     fps = trained.dataset.fps
@@ -53,8 +58,8 @@ def by_cause(model_dir: Path) -> tuple[dict[str, list[float]], list[bool]]:
     alarms: list[bool] = []
     for episode, risk, threshold, failure in zip(
         held.episodes,
-        held.risks["chosen"],
-        held.thresholds["chosen"],
+        held.risks[score],
+        held.thresholds[score],
         held.failure_frames,
         strict=True,
     ):
@@ -74,13 +79,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("models", nargs="+", type=Path, help="checkpoint folders")
     parser.add_argument("--lead-s", type=float, default=LEAD_S, help="warned this far ahead (s)")
+    parser.add_argument("--score", choices=SCORES, default="chosen", help="risk or reference")
     args = parser.parse_args()
     warned = f"warned >= {args.lead_s} s ahead (share [95%])"
     print(f"| model | cause | episodes | {warned} | median lead (s) |")
     print("|---|---|---|---|---|")
     for model_dir in args.models:
         name = f"{model_dir.parent.name}/{model_dir.name}"  # runs/x/<set>/<task>: both
-        leads, alarms = by_cause(model_dir)
+        leads, alarms = by_cause(model_dir, args.score)
         for cause, values in sorted(leads.items()):
             ahead = sum(v >= args.lead_s for v in values)
             median = float(np.median(values))

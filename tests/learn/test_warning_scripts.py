@@ -108,3 +108,53 @@ def test_the_rise_benchmark_reads_the_frame_period_ending_at_a_time(load_benchma
     ratios = np.where(times > 0.1, 0.9, 0.1)
     assert peak(times, ratios, 0.1) == 0.1  # the 40 ms up to 0.1 s, the spike after it
     assert peak(times, ratios, 0.12) == 0.9
+
+
+def test_the_rise_benchmark_reruns_a_collections_own_episodes(load_benchmark, collected):
+    """With a dataset, the episodes timed are its own: the e-stops of the cause (none
+    here) and its first successes, with their recorded seeds and operators."""
+    from teleguide.data.reader import load_dataset
+
+    jobs = load_benchmark("estop_rise")._jobs("peg_insert", "estop_torque", 1, 0, collected)
+    successes = [e for e in load_dataset(collected).episodes if e["outcome"] == "success"]
+    assert jobs == [("peg_insert", "intermediate", int(successes[0]["seed"]), "estop_torque")]
+    with pytest.raises(SystemExit, match="not a collection of cup_handover"):
+        load_benchmark("estop_rise")._jobs("cup_handover", "estop_torque", 1, 0, collected)
+
+
+def test_the_leads_by_cause_read_a_reference_on_the_same_episodes(load_benchmark, tiny_model):
+    causes = load_benchmark("warning_causes")
+    chosen, alarms = causes.by_cause(tiny_model)
+    timed, timed_alarms = causes.by_cause(tiny_model, "time_alone")
+    assert {k: len(v) for k, v in timed.items()} == {k: len(v) for k, v in chosen.items()}
+    assert len(timed_alarms) == len(alarms)
+
+
+def test_the_misses_summary_tells_a_warned_final_miss_from_a_quiet_retried_one(load_benchmark):
+    """One episode: a retried miss at 2 s under a quiet risk, then the final one at 6 s
+    with the risk above its threshold from 4.4 s: the final is warned 1.6 s ahead, the
+    retried not, the final peaks above the same episode's first."""
+    import numpy as np
+
+    script = load_benchmark("retry_misses")
+    fps = 25.0
+    risk = np.where(np.arange(200) >= 110, 0.8, 0.1)  # frame 110: 4.4 s
+    held = {"fps": fps, "risks": {7: (risk, 0.4)}, "episodes": {7: {"outcome": "failure"}}}
+    misses = [script.Miss(7, "right", 2.0, False), script.Miss(7, "right", 6.0, True)]
+    m = script.summarise(misses, held)
+    assert m["leads"] == {True: [pytest.approx(1.6)], False: [0.0]}
+    assert m["warned"] == {True: 1, False: 0}
+    assert m["peaks"] == {True: [2.0], False: [0.25]}  # over the threshold 0.4
+    assert m["auroc"] == 1.0 and m["paired"] == (1, 1) and m["succeeded"] == 0
+
+
+def test_a_replay_notes_every_miss_the_episode_counted(load_benchmark):
+    """A pen episode whose novice misses the cap twice and gives up (seed 1039 of the
+    mixed operators): the re-run notes one retried miss and the final one, as many as its
+    attempts, the final at the episode's end."""
+    _, cause, frames, misses = load_benchmark("retry_misses")._replay(
+        ("pen_uncap", "mixed", 1039, 0)
+    )
+    assert cause == "cap_not_removed"
+    assert [(side, final) for side, _, final in misses] == [("right", False), ("right", True)]
+    assert misses[0][1] < misses[1][1] == pytest.approx((frames - 1) / 25.0, abs=0.05)
