@@ -30,13 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from teleguide.learn.metrics import lead_time
+from teleguide.learn.metrics import auroc, lead_time
 from teleguide.learn.score import fold_risks, load_trained
+from teleguide.sim.monitor import GAVE_UP
 from teleguide.sim.rollout import EpisodeRun, run_episode
 
 LEAD_S = 0.5  # a miss warned this far ahead counts as warned in time
 PEAK_S = 1.0  # the risk's peak is taken over this long before a miss
-GAVE_UP = "attempts exhausted"  # the episode detail of a failure the operator gave up at
 
 
 @dataclass(frozen=True)
@@ -113,14 +113,6 @@ def measure(model_dir: Path, workers: int) -> tuple[list[Miss], dict, str]:
         )
     }
     return misses, {"risks": risks, "fps": trained.dataset.fps, "episodes": episodes}, task
-
-
-def auroc(positive: list[float], negative: list[float]) -> float:
-    """The probability that a positive scores above a negative (ties count half)."""
-    if not positive or not negative:
-        return float("nan")
-    p, n = np.asarray(positive)[:, None], np.asarray(negative)[None, :]
-    return float(np.mean((p > n) + 0.5 * (p == n)))
 
 
 def summarise(misses: list[Miss], held: dict, lead_s: float = LEAD_S) -> dict:

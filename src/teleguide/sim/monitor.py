@@ -14,6 +14,9 @@ from teleguide.arms import SIDES
 from teleguide.sim.scene import SceneConfig
 from teleguide.sim.tasks.base import Task
 
+# The detail of an episode that failed because its operator gave up (:meth:`Monitor.give_up`).
+GAVE_UP = "attempts exhausted"
+
 
 @dataclass(frozen=True)
 class SafetyLimits:
@@ -151,7 +154,7 @@ class Monitor:
         with the step's cause, and this instant is its failure frame."""
         if self.outcome is not None:
             return self.outcome
-        return self._end(False, cause, t, t, "attempts exhausted")
+        return self._end(False, cause, t, t, GAVE_UP)
 
     def _contacts(self, data: mujoco.MjData) -> str:
         pairs = set()
