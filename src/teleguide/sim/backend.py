@@ -12,6 +12,7 @@ import copy
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -231,6 +232,39 @@ class SimPlatform:
         return SimLeaderPair(self)
 
 
+class FollowerBuffers(NamedTuple):
+    """Where the followers' state is read and their commands written, both arms as rows
+    (views of MuJoCo's buffers), and the limits the commands are held to: what a batch of
+    episodes in lockstep reads and writes directly."""
+
+    qpos: np.ndarray  # (2, 7) rad
+    qvel: np.ndarray  # (2, 7) rad/s
+    contact: np.ndarray  # (2, 7) Nm, the contact torque on the joints (minus tau_ext)
+    finger_a: np.ndarray  # (2, 1) m
+    finger_b: np.ndarray  # (2, 1) m
+    half_per_stroke: np.ndarray  # (2, 1) 1/m: the mean of the fingers over the stroke
+    servo: np.ndarray  # (2, 7) the joint servos' velocity commands
+    damper: np.ndarray  # (2, 7) and the dampers'
+    fingers: np.ndarray  # (2, n) the finger servos' positions, m
+    stroke: np.ndarray  # (2,) m
+    vmin: np.ndarray  # (2, 7) rad/s
+    vmax: np.ndarray  # (2, 7) rad/s
+
+
+class LeaderBuffers(NamedTuple):
+    """As :class:`FollowerBuffers`, for the leaders."""
+
+    qpos: np.ndarray  # (2, 7) rad
+    qvel: np.ndarray  # (2, 7) rad/s
+    trigger: np.ndarray  # (2,) rad
+    travel: np.ndarray  # (2,) rad, the trigger's full squeeze
+    motor: np.ndarray  # (2, 7) Nm, the leader motors' torque commands
+    tau_min: np.ndarray  # (2, 7) Nm
+    tau_max: np.ndarray  # (2, 7) Nm
+    hand: np.ndarray  # (2, 7) Nm, the hands' torque on the leader joints
+    squeeze: np.ndarray  # (2,) Nm, on the triggers
+
+
 class SimFollowerPair(Robot):
     """The simulated xArm 7 pair."""
 
@@ -284,6 +318,23 @@ class SimFollowerPair(Robot):
             for i, s in enumerate(SIDES)
         ]
         self.rejected_commands = 0  # count of non-finite command entries replaced by a stop
+
+    def buffers(self) -> FollowerBuffers:
+        """The views and limits behind :meth:`get_observation` and :meth:`send_action`."""
+        return FollowerBuffers(
+            qpos=self._qpos,
+            qvel=self._qvel,
+            contact=self._contact,
+            finger_a=self._finger_a,
+            finger_b=self._finger_b,
+            half_per_stroke=self._half_per_stroke,
+            servo=self._servo,
+            damper=self._damper,
+            fingers=self._finger_ctrl,
+            stroke=np.array([stroke for _, _, _, stroke in self._grip_plan]),
+            vmin=self._vmin,
+            vmax=self._vmax,
+        )
 
     def get_observation(self) -> dict[str, np.ndarray]:
         """See :meth:`Robot.get_observation`."""
@@ -371,6 +422,21 @@ class SimLeaderPair(Teleoperator):
         trigger_dofs = np.array([lm.jnt_dofadr[platform.trigger[s]] for s in SIDES])
         self._applied_trigger = grid_view(ld.qfrc_applied, trigger_dofs, "trigger dofs")
         self.rejected_feedback = 0
+
+    def buffers(self) -> LeaderBuffers:
+        """The views and limits behind :meth:`get_action`, :meth:`send_feedback` and
+        :meth:`set_hand_torques`."""
+        return LeaderBuffers(
+            qpos=self._qpos,
+            qvel=self._qvel,
+            trigger=self._trigger,
+            travel=self._travel,
+            motor=self._motor,
+            tau_min=self._tau_min,
+            tau_max=self._tau_max,
+            hand=self._applied,
+            squeeze=self._applied_trigger,
+        )
 
     def get_action(self) -> dict[str, np.ndarray]:
         """See :meth:`Teleoperator.get_action`."""

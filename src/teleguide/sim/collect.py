@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
-from contextlib import AbstractContextManager, nullcontext
-from dataclasses import dataclass
+from collections.abc import Iterator, Mapping
+from contextlib import AbstractContextManager, contextmanager, nullcontext
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mujoco
@@ -38,9 +38,10 @@ from teleguide.errors import ConfigError, DatasetError, check_name
 from teleguide.sim.cameras import CameraConfig, gl_backend, time_rendering
 from teleguide.sim.episode import Episode, episode_frames, episode_record
 from teleguide.sim.intervention import InterventionConfig
+from teleguide.sim.lockstep import LockstepError, check_lockstep, lockstep_episodes
 from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
-from teleguide.sim.rollout import run_episode
+from teleguide.sim.rollout import EpisodeArgs
 from teleguide.sim.scene import SceneConfig, build_follower_scene
 from teleguide.sim.tasks import TASKS, get_task
 from teleguide.sim.tasks.base import Task
@@ -51,6 +52,8 @@ from teleguide.teleop.registry import METHODS, get_method
 from teleguide.teleop.session import SessionConfig
 
 POPULATIONS = (*SKILLS, "mixed")  # one skill, or a population drawn by seed
+# Episodes in lockstep by default (benchmarks/collect_speed.py --batch measures it).
+DEFAULT_BATCH = 8
 
 
 @dataclass(frozen=True)
@@ -89,6 +92,11 @@ class CollectConfig:
     # ``intervention``. None: the operators alone.
     intervene: str | None = None
     takeover_error: float = 0.003  # m, the offset it sees that makes it take over
+    # Episodes stepped together in lockstep per worker (teleguide.sim.lockstep; the same
+    # episodes, bit for bit, at less Python per episode). None: DEFAULT_BATCH where
+    # lockstep runs the method (a leader method without assistance, no cameras, no
+    # watcher), else 1.
+    batch: int | None = None
 
     @property
     def exploration(self) -> ExplorationConfig:
@@ -128,40 +136,112 @@ class CollectConfig:
         _ = self.exploration, self.camera_config, self.intervention
         if not (math.isfinite(self.cue_yield) and self.cue_yield >= 0):
             raise ConfigError(f"cue_yield must be finite and >= 0 (1/s); got {self.cue_yield}")
+        if self.batch is not None:
+            if self.batch < 1:
+                raise ConfigError(f"batch must be >= 1 episode; got {self.batch}")
+            if self.batch > 1:
+                try:
+                    check_lockstep(self.episode(0))
+                except LockstepError as error:
+                    raise ConfigError(f"--batch {self.batch}: {error}") from None
+
+    def episode(self, i: int) -> EpisodeArgs:
+        """The arguments of the collection's episode ``i`` (seed ``seed + i``)."""
+        return EpisodeArgs(
+            task=self.task,
+            method=self.method,
+            skill=self.operators,
+            seed=self.seed + i,
+            model=self.model,
+            exploration=self.exploration,
+            cue_yield=self.cue_yield,
+            cameras=self.camera_config,
+            intervention=self.intervention,
+        )
+
+    @property
+    def episodes_together(self) -> int:
+        """Episodes in lockstep per worker: ``batch``, or its default."""
+        if self.batch is not None:
+            return self.batch
+        try:
+            check_lockstep(self.episode(0))
+        except LockstepError:
+            return 1
+        return DEFAULT_BATCH
 
 
-def _run(
-    args: tuple[
-        str,
-        str,
-        str,
-        int,
-        Path | None,
-        ExplorationConfig,
-        float,
-        CameraConfig,
-        InterventionConfig | None,
-    ],
-) -> tuple[dict[str, np.ndarray], dict]:
-    task, method, operators, seed, model, exploration, cue_yield, cameras, intervention = args
-    episode: Episode = run_episode(
-        task,
-        method,
-        operators,
-        seed,
-        model=model,
-        exploration=exploration,
-        cue_yield=cue_yield,
-        cameras=cameras,
-        intervention=intervention,
-    )
-    return episode_frames(episode), episode_record(episode, operators)
+def _run(args: EpisodeArgs) -> tuple[dict[str, np.ndarray], dict]:
+    """One episode, alone, as the dataset's frames and its record."""
+    return _written(args, args.build().run())
 
 
-def _relocated(job: tuple, copies: Mapping[str, str]) -> tuple:
+def _run_batch(batch: tuple[EpisodeArgs, ...]) -> list[tuple[dict[str, np.ndarray], dict]]:
+    """Episodes in lockstep (all at once), in the order given."""
+    done = dict(lockstep_episodes(batch, len(batch)))
+    return [_written(batch[i], done[i]) for i in range(len(batch))]
+
+
+def _written(args: EpisodeArgs, episode: Episode) -> tuple[dict[str, np.ndarray], dict]:
+    return episode_frames(episode), episode_record(episode, args.skill)
+
+
+def _relocated(job: EpisodeArgs, copies: Mapping[str, str]) -> EpisodeArgs:
     """``job`` with its checkpoint read from a Ray worker's copy."""
-    model = job[4]
-    return (*job[:4], None if model is None else Path(copies[str(model)]), *job[5:])
+    return replace(job, model=None if job.model is None else Path(copies[str(job.model)]))
+
+
+def _relocated_batch(
+    batch: tuple[EpisodeArgs, ...], copies: Mapping[str, str]
+) -> tuple[EpisodeArgs, ...]:
+    return tuple(_relocated(job, copies) for job in batch)
+
+
+def _in_order(jobs: list[EpisodeArgs], batch: int) -> Iterator[tuple[dict[str, np.ndarray], dict]]:
+    """``jobs`` in lockstep in this process, ``batch`` at a time (a finished slot takes
+    the next at once), each yielded as soon as it and those before it have finished."""
+    waiting: dict[int, tuple[dict[str, np.ndarray], dict]] = {}
+    following = 0
+    for i, episode in lockstep_episodes(jobs, batch):
+        waiting[i] = _written(jobs[i], episode)
+        while following in waiting:
+            yield waiting.pop(following)
+            following += 1
+
+
+@contextmanager
+def _episodes(
+    config: CollectConfig, jobs: list[EpisodeArgs]
+) -> Iterator[Iterator[tuple[dict[str, np.ndarray], dict]]]:
+    """The jobs' frames and records, in the jobs' order: alone, or in lockstep (in this
+    process, or a batch per job on the workers)."""
+    batch = config.episodes_together
+    models = [] if config.model is None else [str(config.model)]
+    if batch == 1:
+        with results(
+            _run,
+            jobs,
+            config.workers,
+            config.backend,
+            config.ray_address,
+            models=models,
+            relocate=_relocated,
+        ) as done:
+            yield done
+    elif config.workers == 1 and config.backend == "pool":
+        yield _in_order(jobs, batch)
+    else:
+        batches = [tuple(jobs[i : i + batch]) for i in range(0, len(jobs), batch)]
+        with results(
+            _run_batch,
+            batches,
+            config.workers,
+            config.backend,
+            config.ray_address,
+            models=models,
+            relocate=_relocated_batch,
+        ) as done:
+            yield (episode for finished in done for episode in finished)
 
 
 def _video_features(task: Task, cameras: CameraConfig, fps: int, show: bool) -> dict[str, dict]:
@@ -271,9 +351,9 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     _check_made_by(out, writer.episodes, {**made_by, **config.exploration.record()})
     done = {(e["task"], e["method"], e["operators"], e["seed"]) for e in writer.episodes}
     jobs = [
-        (*key, config.model, config.exploration, config.cue_yield, cameras, intervention)
+        config.episode(i)
         for i in range(config.episodes)
-        if (key := (config.task, config.method, config.operators, config.seed + i)) not in done
+        if (config.task, config.method, config.operators, config.seed + i) not in done
     ]
     bar = tqdm(
         total=config.episodes,
@@ -284,15 +364,7 @@ def collect(config: CollectConfig, progress: bool = True) -> dict:
     recording: AbstractContextManager[Recording | None] = (
         nullcontext() if config.record is None else Recording(config.record, f"collect-{out.name}")
     )
-    finished = results(  # in order: the dataset's episodes follow the seeds
-        _run,
-        jobs,
-        config.workers,
-        config.backend,
-        config.ray_address,
-        models=[] if config.model is None else [str(config.model)],
-        relocate=_relocated,
-    )
+    finished = _episodes(config, jobs)  # in order: the dataset's episodes follow the seeds
     try:
         with finished as episodes, recording as recorder:
             for frames, record in episodes:

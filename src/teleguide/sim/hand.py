@@ -231,6 +231,11 @@ class HandImpedance:
         """Make the next :meth:`update` refresh (the pose may have changed a lot since)."""
         self._calls = 0
 
+    def count_call(self) -> None:
+        """Count a call of :meth:`update` that would not refresh, without making it (a
+        batch in lockstep knows which ticks do: every ``period``-th)."""
+        self._calls += 1
+
     def update(self) -> bool:
         """Refresh on the first call and every ``period`` calls after it; whether this
         call did (``K``, ``B`` and ``law`` are then new)."""
@@ -267,50 +272,115 @@ class Stiffening:
         return self.gain
 
 
+class HandRows:
+    """The servo-rate state of the hands of ``slots`` episodes, ``arms`` hands each, as
+    arrays with a leading slot axis: a batch of episodes in lockstep
+    (:mod:`teleguide.sim.lockstep`) steps every slot's impedance law with one call per
+    operation, where each episode's :class:`Hands` keeps its rows (views) and does the
+    planning, at 100 Hz, alone. A lone episode's hands have a store of one slot, and run
+    the same code."""
+
+    def __init__(self, slots: int, arms: int) -> None:
+        shape = (slots, arms, N_JOINTS)
+        self.previous, self.target, self.change = (np.zeros(shape) for _ in range(3))
+        self.planned_velocity = np.zeros(shape)  # d/dt of the intention, rad/s
+        self.torque_column = np.zeros((*shape, 1))
+        self.torque = self.torque_column[..., 0]  # a view: the law writes it
+        # (q_int - q, dq - dq_int) stacked: the column the law multiplies.
+        self.state = np.zeros((slots, arms, 2 * N_JOINTS, 1))
+        self.error = self.state[:, :, :N_JOINTS, 0]
+        self.velocity = self.state[:, :, N_JOINTS:, 0]
+        self.law = np.zeros((slots, arms, N_JOINTS, 2 * N_JOINTS))  # impedance x gain
+        self.t_last = np.zeros(slots)  # s, when each slot's arms last planned
+        self.period = 0.01  # s, the arms' intent period (the hands seated set it)
+        self._s = np.zeros((slots, 1, 1))
+
+    def drive(self, slots: slice | np.ndarray, t: np.ndarray, q_l: np.ndarray, dq_l: np.ndarray):
+        """The impedance torque of ``slots`` (planned and with their law, by their
+        :class:`Hands`), ``c (K_q (q_int - q_l) - B_q (dq_l - dq_int))``, at their times
+        ``t`` (s, one per slot) and leader states (slot, arm, joint): the intention
+        interpolated between the last two plans, then one product for all."""
+        s = self._s[slots]
+        np.subtract(t, self.t_last[slots], out=s[:, 0, 0])
+        s /= self.period
+        np.minimum(s, 1.0, out=s)
+        intention = self.change[slots] * s
+        intention += self.previous[slots]
+        self.error[slots] = intention - q_l
+        # The damping acts on the deviation from the planned motion, not on the motion:
+        # a hand does not brake its own reach (the impedance is about the intended
+        # trajectory, the motion itself is driven feed-forward: Shadmehr & Mussa-Ivaldi
+        # 1994, Burdet et al. 2001).
+        self.velocity[slots] = dq_l - self.planned_velocity[slots]
+        self.torque_column[slots] = np.matmul(self.law[slots], self.state[slots])
+        return self.torque[slots]
+
+
 class Hands:
     """Both hands of one operator: each :class:`ArmOperator` plans its intention at
     ``intent_period`` (100 Hz); the servo-rate part, the intention interpolated in
     between and the hand's impedance on the leader, runs on all arms as rows of one
-    array. ``impedance`` gives each hand's joint stiffness and damping on its leader
-    (:class:`~teleguide.sim.hand.HandImpedance`); hands without a leader under them
-    (a VR controller, the bare-hands method) need none.
+    array, in row ``slot`` of ``rows`` (a store of its own by default; a batch of
+    episodes in lockstep shares one). ``impedance`` gives each hand's joint stiffness and
+    damping on its leader (:class:`~teleguide.sim.hand.HandImpedance`); hands without a
+    leader under them (a VR controller, the bare-hands method) need none.
     """
 
-    def __init__(self, arms: list[ArmOperator], impedance: HandImpedance | None = None) -> None:
+    def __init__(
+        self,
+        arms: list[ArmOperator],
+        impedance: HandImpedance | None = None,
+        rows: HandRows | None = None,
+        slot: int = 0,
+    ) -> None:
         if not arms or len({a.intent_period for a in arms}) != 1:
             raise ValueError("hands need at least one arm, all with one intent period")
         self.arms = arms
         self.impedance = impedance
         self.period = arms[0].intent_period
         n = len(arms)
+        self.rows = rows if rows is not None else HandRows(1, n)
+        if self.rows.torque.shape[1] != n:
+            raise ValueError(f"hand rows of {self.rows.torque.shape[1]} arms; these have {n}")
+        if rows is not None and rows.period != self.period:
+            raise ValueError(f"hand rows plan every {rows.period} s; these arms {self.period} s")
+        self.rows.period = self.period
+        self.slot = slot
+        r, self._one = self.rows, slice(slot, slot + 1)
+        self._previous, self._target, self._change = (
+            r.previous[slot],
+            r.target[slot],
+            r.change[slot],
+        )
+        self._planned_velocity = r.planned_velocity[slot]
+        self._torque, self._law = r.torque[slot], r.law[slot]
+        self._error, self._velocity = r.error[slot], r.velocity[slot]
+        for array in (self._previous, self._target, self._change, self._planned_velocity):
+            array[:] = 0.0
+        self._torque[:] = 0.0
+        r.t_last[slot] = 0.0
         self.stiffening = Stiffening(
             c_max=np.array([a.p.stiffening_max for a in arms]),
             tau=np.array([a.p.stiffening_time for a in arms]),
             threshold=np.array([a.p.yield_threshold for a in arms]),
         )
         self._reaction = np.array([max(a.p.haptic_reaction, 1e-3) for a in arms])
-        self._previous, self._target = np.zeros((n, N_JOINTS)), np.zeros((n, N_JOINTS))
-        self._change = np.zeros((n, N_JOINTS))  # target - previous, from one plan to the next
-        self._planned_velocity = np.zeros((n, N_JOINTS))  # d/dt of the intention, rad/s
         self._felt = np.zeros(n)
         self._effort = np.zeros(n)  # the hand's torque (largest joint), as it feels it
-        self._torque_column = np.zeros((n, N_JOINTS, 1))
-        self._torque = self._torque_column[:, :, 0]  # a view: the law writes it
         self._braced = np.array([a.p.contact_stiffening for a in arms])
         self._floor = np.ones(n)
         self._held = np.zeros((n, N_JOINTS))  # where the leaders hold the hands, at a plan
-        # (q_int - q, dq) stacked, and the torque, as the columns the law multiplies.
-        self._state = np.zeros((n, 2 * N_JOINTS, 1))
-        self._error = self._state[:, :N_JOINTS, 0]
-        self._velocity = self._state[:, N_JOINTS:, 0]
-        self._law = np.zeros((n, N_JOINTS, 2 * N_JOINTS))  # the impedance's, times the gain
         self._push = np.zeros(n)
         self._travel = np.zeros((n, N_JOINTS))  # each arm's direction of travel, unit rows
         self._travel_peak = np.zeros(n)  # max |travel| per row
-        self._t_last = 0.0  # when the arms last planned (they plan together)
         self._planned = False
         self._on_leader = False  # the plans see where the leaders hold the hands
         self.started = False
+
+    @property
+    def _t_last(self) -> float:
+        """When the arms last planned (they plan together), s."""
+        return float(self.rows.t_last[self.slot])
 
     def start(self, q_l: np.ndarray) -> None:
         """Take hold of the leaders (or controllers) where they are, one row per arm."""
@@ -332,10 +402,9 @@ class Hands:
         if self.impedance is not None:
             self.impedance.refresh_next()
 
-    def intention(self, t: float) -> np.ndarray:
-        """The intended leader angles at ``t``, one row per arm: each arm's plan at
-        ``intent_period``, interpolated linearly in between (the hand's impedance acts
-        every servo tick on a continuous intention)."""
+    def plan(self, t: float) -> None:
+        """Each arm's plan, when ``intent_period`` has passed since the last (or none was
+        made yet): the two plans the intention is interpolated between."""
         if not self.started:
             raise RuntimeError("start() the hands on the leaders first")
         if not self._planned or t - self._t_last >= self.period - 1e-9:
@@ -350,7 +419,13 @@ class Hands:
                 self._planned = True
             np.subtract(self._target, self._previous, out=self._change)
             np.divide(self._change, self.period, out=self._planned_velocity)
-            self._t_last = t
+            self.rows.t_last[self.slot] = t
+
+    def intention(self, t: float) -> np.ndarray:
+        """The intended leader angles at ``t``, one row per arm: each arm's plan at
+        ``intent_period``, interpolated linearly in between (the hand's impedance acts
+        every servo tick on a continuous intention)."""
+        self.plan(t)
         s = min((t - self._t_last) / self.period, 1.0)
         out = self._change * s
         out += self._previous
@@ -369,6 +444,14 @@ class Hands:
     def torque(self, t: float, q_l: np.ndarray, dq_l: np.ndarray) -> np.ndarray:
         """Joint torque of each hand on its leader, ``c (K_q (q_int - q_l) - B_q (dq_l -
         dq_int))``, one row per arm (the array is reused: copy it to keep it)."""
+        self.prepare(t, q_l)
+        return self.rows.drive(self._one, np.array([t]), q_l[None], dq_l[None])[0]
+
+    def prepare(self, t: float, q_l: np.ndarray) -> None:
+        """Everything of :meth:`torque` but the servo-rate product: the hand's feel of
+        the last torque and its co-contraction (each plan period), the impedance law
+        (when it or the gain changed) and the plans; :meth:`HandRows.drive` then gives
+        the torque."""
         if self.impedance is None:
             raise RuntimeError("hands on leaders need an impedance (a HandImpedance)")
         if not self.started:
@@ -399,11 +482,4 @@ class Hands:
             replan = False
         if self.impedance.update() or replan:
             np.multiply(self.impedance.law, self.stiffening.gain[:, None, None], out=self._law)
-        np.subtract(self.intention(t), q_l, out=self._error)
-        # The damping acts on the deviation from the planned motion, not on the motion:
-        # a hand does not brake its own reach (the impedance is about the intended
-        # trajectory, the motion itself is driven feed-forward: Shadmehr & Mussa-Ivaldi
-        # 1994, Burdet et al. 2001).
-        np.subtract(dq_l, self._planned_velocity, out=self._velocity)
-        np.matmul(self._law, self._state, out=self._torque_column)
-        return self._torque
+        self.plan(t)

@@ -104,10 +104,7 @@ class Monitor:
             return self.outcome
         if tau_ext.shape != self._filtered.shape:
             raise ValueError(f"tau_ext has shape {tau_ext.shape}, expected {self._filtered.shape}")
-        if self._alpha is None and t > self._t_last:
-            self._alpha = 1.0 - np.exp(-(t - self._t_last) / max(self.limits.filter_s, 1e-9))
-        self._t_last = t
-        alpha = self._alpha or 1.0
+        alpha = self.filter_gain(t)
         filtered, ratio = self._filtered, self._ratio
         # filtered += alpha * (tau_ext - filtered), with ratio as the scratch row
         np.subtract(tau_ext, filtered, out=ratio)
@@ -116,10 +113,31 @@ class Monitor:
         np.abs(filtered, out=ratio)
         ratio /= self._joint_limit
         worst = ratio.item(ratio.argmax())  # the max (NaN too), at a quarter of max()'s cost
+        return self.judge_safety(t, filtered, worst, data)
+
+    @property
+    def joint_limit(self) -> np.ndarray:
+        """The joint torque limits (Nm), one per joint."""
+        return self._joint_limit
+
+    def filter_gain(self, t: float) -> float:
+        """The gain of the torque estimate's low-pass at a tick at ``t`` (s): 1 at the
+        first, then from the servo period the first two ticks show."""
+        if self._alpha is None and t > self._t_last:
+            self._alpha = 1.0 - np.exp(-(t - self._t_last) / max(self.limits.filter_s, 1e-9))
+        self._t_last = t
+        return self._alpha or 1.0
+
+    def judge_safety(
+        self, t: float, filtered: np.ndarray, worst: float, data: mujoco.MjData
+    ) -> Outcome | None:
+        """The e-stop decision at ``t``, given the filtered torque estimate (Nm, one row per
+        side) and its largest share of a joint's limit, ``worst``."""
         self.peak_torque = max(self.peak_torque, worst)
         if worst > 1.0:
+            ratio = np.abs(filtered) / self._joint_limit
             k, joint = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
-            detail = f"{SIDES[k]} joint{joint + 1}: {self._filtered[k, joint]:.1f} Nm"
+            detail = f"{SIDES[k]} joint{joint + 1}: {filtered[k, joint]:.1f} Nm"
             return self._end(False, "estop_torque", t, t, detail + self._contacts(data))
         if worst > 0.2:  # only then is the net force worth computing
             force = float(np.linalg.norm(self.net_contact_force(data), axis=1).max())

@@ -10,7 +10,7 @@ the same under every method. How a method is built comes from its row of
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mujoco
@@ -47,7 +47,7 @@ from teleguide.sim.backend import (
 )
 from teleguide.sim.cameras import CameraConfig, CameraRenderer
 from teleguide.sim.episode import Episode
-from teleguide.sim.hand import HandImpedance, Hands
+from teleguide.sim.hand import HandImpedance, HandRows, Hands
 from teleguide.sim.intervention import InterventionConfig, Watcher
 from teleguide.sim.monitor import Monitor, Outcome, SafetyLimits
 from teleguide.sim.operator import ArmOperator, OperatorParams, sample_operator
@@ -87,6 +87,12 @@ def _renderer(platform: SimPlatform, cameras: CameraConfig) -> CameraRenderer | 
     return _RENDERERS[key]
 
 
+def squared_norms(torques: np.ndarray) -> np.ndarray:
+    """Each slot's sum of squares of its (arm, joint) torques, for a leading slot axis:
+    one reduction per slot, the same for a lone episode as for a batch."""
+    return np.square(torques).reshape(len(torques), -1).sum(axis=1)
+
+
 def episode_rngs(seed: int) -> dict[str, np.random.Generator]:
     """Independent streams for each random part of an episode, from one seed."""
     # Appending a name keeps the earlier streams: a child depends only on its index.
@@ -118,9 +124,14 @@ class EpisodeRun:
         time_limit: float | None = None,
         cameras: CameraConfig = CameraConfig(),
         intervention: InterventionConfig | None = None,
+        platform: SimPlatform | None = None,
+        hand_rows: HandRows | None = None,
+        slot: int = 0,
     ) -> None:
         self.task, self.spec, self.seed, self.exploration = task, spec, seed, exploration
-        platform = self.platform = _platform(task, scene)
+        # The process's compiled platform for this task, unless the caller brings one (a
+        # batch of episodes in lockstep needs one world pair per episode).
+        platform = self.platform = platform or _platform(task, scene)
         self.renderer = _renderer(platform, cameras)
         self.images: dict[str, list[np.ndarray]] = {c: [] for c in cameras.cameras}
         rngs = episode_rngs(seed)
@@ -144,7 +155,9 @@ class EpisodeRun:
             config = replace(exploration, servo_dt=platform.dt)
             self.session.method = Exploring(self.session.method, config, rngs["explore"])
         kin = ArmKinematics(scene.follower)
-        self.hands = self._hands(self.params, [rngs[s] for s in SIDES], kin)
+        # The operator's hands keep their servo-rate state in row ``slot`` of ``hand_rows``
+        # where a batch in lockstep shares one store (a store of their own otherwise).
+        self.hands = self._hands(self.params, [rngs[s] for s in SIDES], kin, hand_rows, slot)
         self.novice = self.hands  # the operator's own hands, whoever holds the leaders
         # A second person who may take the leaders over (collection only).
         self.watcher: Watcher | None = None
@@ -175,7 +188,12 @@ class EpisodeRun:
         self._leaders = teleop if isinstance(teleop, SimLeaderPair) else None
 
     def _hands(
-        self, params: OperatorParams, rngs: list[np.random.Generator], kin: ArmKinematics
+        self,
+        params: OperatorParams,
+        rngs: list[np.random.Generator],
+        kin: ArmKinematics,
+        rows: HandRows | None = None,
+        slot: int = 0,
     ) -> Hands:
         """One person's two hands, following the task's script through their own eyes,
         with ``params``' impedance on the leaders where there are leaders."""
@@ -201,11 +219,11 @@ class EpisodeRun:
             if self.spec.has_leader
             else None
         )
-        return Hands(arms, impedance=impedance)
+        return Hands(arms, impedance=impedance, rows=rows, slot=slot)
 
-    def servo_hook(self, t: float, leader, follower) -> None:
-        """The operator looks (every ``OBSERVE_PERIOD``) and moves; the e-stop check. A
-        watcher looks too, and takes the leaders over or hands them back."""
+    def look(self, t: float) -> None:
+        """Every ``OBSERVE_PERIOD`` (counted in servo ticks), the operator looks at the
+        scene; a watcher looks too, and takes the leaders over or hands them back."""
         platform = self.platform
         if self.ticks % self.observe_every == 0:
             seen = self.task.objects(platform.model, platform.data)
@@ -219,6 +237,11 @@ class EpisodeRun:
                 q_l = self._leaders.joint_arrays()[0].copy()
                 self.hands = self.watcher.judge(t, self.novice, q_l)
         self.ticks += 1
+
+    def servo_hook(self, t: float, leader, follower) -> None:
+        """The operator looks (:meth:`look`) and moves; the e-stop check."""
+        self.look(t)
+        platform = self.platform
         if self._intent is not None:  # nothing to feel: no leader under the hand
             if not self.hands.started:
                 self.hands.start(np.stack([leader[f"{s}_joint.pos"] for s in SIDES]))
@@ -229,7 +252,7 @@ class EpisodeRun:
             for i, arm in enumerate(self.hands.arms):
                 self._squeeze[i] = TRIGGER_SQUEEZE * arm.grip
             self._leaders.set_hand_torques(tau, self._squeeze)
-            self.effort += float(np.vdot(tau, tau))
+            self.effort += float(squared_norms(tau[None])[0])
         self.monitor.check_safety(t, self._follower_arrays()[2], platform.data)
 
     def policy_hook(self, frame: Frame) -> bool:
@@ -276,7 +299,18 @@ class EpisodeRun:
         session = self.session
         session.servo_hooks.append(self.servo_hook)
         session.policy_hooks.append(self.policy_hook)
-        session.run(self.monitor.time_limit + 0.5)
+        session.run(self.duration)
+        return self.finish()
+
+    @property
+    def duration(self) -> float:
+        """How long (s) the episode runs at most: its time limit, and half a second for
+        the policy tick that notices it."""
+        return self.monitor.time_limit + 0.5
+
+    def finish(self) -> Episode:
+        """The episode, from the session's frames, once its loop has ended."""
+        session = self.session
         timeout = Outcome(success=False, cause="timeout", time=session.t, event_time=session.t)
         outcome = self.monitor.outcome or timeout
         frames = _stack(session, self.features)
@@ -333,31 +367,85 @@ def run_episode(
     (``Task.goal_shift``: the diagnostics' shifted-goal split; zero everywhere else).
     ``intervention`` sets a second person watching who takes the leaders over when the
     episode goes wrong (:mod:`teleguide.sim.intervention`; collection only)."""
-    spec = get_method(method)
-    if exploration.std > 0 and not spec.has_leader:
-        raise ConfigError(f"{method!r} has no leader arm to perturb")
-    task = get_task(task_name, scene)
-    task.goal_shift = (float(goal_shift[0]), float(goal_shift[1]))  # before it is placed
-    loaded = load_model(model, task) if spec.needs_model else None
-    run = EpisodeRun(
-        task=task,
-        spec=spec,
+    args = EpisodeArgs(
+        task=task_name,
+        method=method,
         skill=skill,
         seed=seed,
         scene=scene,
         limits=limits,
         vr=vr,
-        model=loaded,
+        model=model,
         guidance=guidance,
         exploration=exploration,
         cue_yield=cue_yield,
         time_limit=time_limit,
         cameras=cameras,
+        goal_shift=goal_shift,
         intervention=intervention,
     )
+    run = args.build()
     if setup is not None:
         setup(run)
     return run.run()
+
+
+@dataclass(frozen=True)
+class EpisodeArgs:
+    """One episode's arguments, as :func:`run_episode` takes them (its docstring says
+    what each means): what a batch in lockstep (:mod:`teleguide.sim.lockstep`) is given
+    per episode."""
+
+    task: str
+    method: str
+    skill: str
+    seed: int
+    scene: SceneConfig = SceneConfig()
+    limits: SafetyLimits = SafetyLimits()
+    vr: VRConfig = VRConfig()
+    model: Path | str | AssistModel | None = None
+    guidance: GuidanceConfig = GuidanceConfig()
+    exploration: ExplorationConfig = ExplorationConfig()
+    cue_yield: float = 0.0
+    time_limit: float | None = None
+    cameras: CameraConfig = CameraConfig()
+    goal_shift: tuple[float, float] = (0.0, 0.0)
+    intervention: InterventionConfig | None = None
+
+    def build(
+        self,
+        platform: SimPlatform | None = None,
+        hand_rows: HandRows | None = None,
+        slot: int = 0,
+    ) -> EpisodeRun:
+        """The episode, ready to run (on ``platform`` and with its hands in row ``slot`` of
+        ``hand_rows`` where given: see :class:`EpisodeRun`)."""
+        spec = get_method(self.method)
+        if self.exploration.std > 0 and not spec.has_leader:
+            raise ConfigError(f"{self.method!r} has no leader arm to perturb")
+        task = get_task(self.task, self.scene)
+        shift = self.goal_shift
+        task.goal_shift = (float(shift[0]), float(shift[1]))  # before it is placed
+        loaded = load_model(self.model, task) if spec.needs_model else None
+        return EpisodeRun(
+            task=task,
+            spec=spec,
+            skill=self.skill,
+            seed=self.seed,
+            scene=self.scene,
+            limits=self.limits,
+            vr=self.vr,
+            model=loaded,
+            guidance=self.guidance,
+            exploration=self.exploration,
+            cue_yield=self.cue_yield,
+            time_limit=self.time_limit,
+            cameras=self.cameras,
+            intervention=self.intervention,
+            platform=platform,
+            hand_rows=hand_rows,
+            slot=slot,
+        )
 
 
 _MODELS: dict[str, NumpyModel] = {}

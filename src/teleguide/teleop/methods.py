@@ -102,7 +102,8 @@ class Factr(Gello):
         self.couplings = couplings
         self.config = config
         hz = config.filter_hz
-        self._alpha = 1.0 if hz <= 0 else 1.0 - np.exp(-2 * np.pi * hz * config.servo_dt)
+        # The low-pass's gain per servo tick.
+        self.alpha = 1.0 if hz <= 0 else 1.0 - np.exp(-2 * np.pi * hz * config.servo_dt)
         # Both arms as rows of one array: the filter and dead-band are a few NumPy calls.
         self._filtered = np.zeros((len(SIDES), N_JOINTS))
         self.filtered = {side: self._filtered[i] for i, side in enumerate(SIDES)}  # views
@@ -117,7 +118,7 @@ class Factr(Gello):
         for i, (_, _, _, ext, _) in enumerate(_KEYS):
             raw[i] = follower[ext]
         raw -= self._filtered
-        raw *= self._alpha
+        raw *= self.alpha
         self._filtered += raw
         # Dead-band as a soft threshold: tau - clip(tau, -db, db).
         np.minimum(self._filtered, db, out=clipped)
@@ -235,10 +236,11 @@ class Exploring(TeleopMethod):
     ) -> None:
         self.base, self.config, self.rng = base, config, rng
         self.name = base.name
-        self._a = 1.0 - np.exp(-2 * np.pi * config.cutoff_hz * config.servo_dt)
+        # The low-pass's gain per servo tick.
+        self.alpha = 1.0 - np.exp(-2 * np.pi * config.cutoff_hz * config.servo_dt)
         # Innovation scale that makes the filtered noise's stationary std equal ``std``.
-        self._gain = config.std * np.sqrt(1.0 - (1.0 - self._a) ** 2)
-        self._bound = config.limit * config.std
+        self.gain = config.std * np.sqrt(1.0 - (1.0 - self.alpha) ** 2)
+        self.bound = config.limit * config.std  # Nm, where the torque is clipped
         self.torque = np.zeros((len(SIDES), N_JOINTS))
         self._noise = np.zeros_like(self.torque)
 
@@ -246,12 +248,12 @@ class Exploring(TeleopMethod):
         """The base method's torque plus the current exploration torque."""
         self.base.leader_torque(leader, follower, out)
         self.rng.standard_normal(out=self._noise)
-        self._noise *= self._gain
-        self.torque *= 1.0 - self._a
+        self._noise *= self.gain
+        self.torque *= 1.0 - self.alpha
         self.torque += self._noise
         # clip(torque, -bound, bound) as two ufuncs: the same values, a third of np.clip's cost
-        np.maximum(self.torque, -self._bound, out=self.torque)
-        np.minimum(self.torque, self._bound, out=self.torque)
+        np.maximum(self.torque, -self.bound, out=self.torque)
+        np.minimum(self.torque, self.bound, out=self.torque)
         for i, (_, _, _, _, effort) in enumerate(_KEYS):
             out[effort] += self.torque[i]
 

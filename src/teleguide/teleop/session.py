@@ -94,6 +94,19 @@ def records_precursors(robot: Robot) -> bool:
     return set(_TORQUE_KEYS) <= set(robot.observation_features)
 
 
+def close_window(peak: np.ndarray, squares: np.ndarray, ticks: int) -> dict[str, np.ndarray]:
+    """``Frame.precursors`` from a servo window's running peak |.| and sum of squares
+    (rows as ``_PRECURSOR_ROWS``) over ``ticks`` ticks; both are zeroed for the next."""
+    rms = np.sqrt(squares / ticks)
+    out = {}
+    for i, key in enumerate(_PRECURSOR_ROWS):
+        out[f"{key}_peak"] = peak[i].copy()
+        out[f"{key}_rms"] = rms[i]
+    peak[:] = 0.0
+    squares[:] = 0.0
+    return out
+
+
 ServoHook = Callable[[float, Mapping[str, np.ndarray], Mapping[str, np.ndarray]], None]
 PolicyHook = Callable[[Frame], bool | None]
 
@@ -220,13 +233,7 @@ class Session:
 
     def _close_window(self) -> dict[str, np.ndarray]:
         """The window's precursors (``Frame.precursors``), and a new window."""
-        rms = np.sqrt(self._squares / self._window_ticks)
-        out = {}
-        for i, key in enumerate(_PRECURSOR_ROWS):
-            out[f"{key}_peak"] = self._peak[i].copy()
-            out[f"{key}_rms"] = rms[i]
-        self._peak[:] = 0.0
-        self._squares[:] = 0.0
+        out = close_window(self._peak, self._squares, self._window_ticks)
         self._window_ticks = 0
         return out
 
