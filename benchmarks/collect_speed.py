@@ -43,8 +43,8 @@ from pathlib import Path
 import numpy as np
 
 from parts import timed_parts
-from teleguide.sim.collect import DEFAULT_BATCH, CollectConfig, collect
-from teleguide.sim.lockstep import Lockstep
+from teleguide.sim.collect import CollectConfig, collect
+from teleguide.sim.lockstep import DEFAULT_BATCH, Lockstep
 from teleguide.sim.rollout import EpisodeArgs
 from teleguide.sim.tasks import TASKS
 from teleguide.teleop.session import SessionConfig

@@ -27,8 +27,7 @@ import numpy as np
 from parts import timed_parts
 from teleguide.robot.arm import XARM7_HOME
 from teleguide.sim.backend import make_sim_session
-from teleguide.sim.collect import DEFAULT_BATCH
-from teleguide.sim.lockstep import lockstep_episodes
+from teleguide.sim.lockstep import DEFAULT_BATCH, lockstep_episodes
 from teleguide.sim.rollout import EpisodeArgs
 
 

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import numpy as np
 import pytest
 
 from teleguide.errors import ConfigError
+from teleguide.eval.protocol import EvalConfig, evaluate
 from teleguide.sim.cameras import CameraConfig
 from teleguide.sim.collect import CollectConfig, collect
 from teleguide.sim.episode import Episode
@@ -24,6 +25,7 @@ def _alone(args: EpisodeArgs) -> Episode:
         args.method,
         args.skill,
         args.seed,
+        model=args.model,
         exploration=args.exploration,
         time_limit=args.time_limit,
     )
@@ -80,6 +82,21 @@ def test_whole_episodes_end_alike_whatever_the_batch(method, exploration):
         _assert_same(alone, one[i])
 
 
+@pytest.mark.parametrize("method", ["ours", "ours_no_ff", "ours_paper"])
+def test_assisted_episodes_are_the_same_alone_and_in_a_batch(method, tiny_model):
+    """The guidance's policy ticks and servo filter run per slot: its logged intensity,
+    direction and torque, and everything else, the same as alone."""
+    jobs = [
+        EpisodeArgs("peg_insert", method, "novice", 3 + i, model=tiny_model, time_limit=1.0 + i)
+        for i in range(3)
+    ]
+    batched = dict(lockstep_episodes(jobs, 2))
+    for i, args in enumerate(jobs):
+        alone = _alone(args)
+        assert "assist.g" in alone.frames
+        _assert_same(alone, batched[i])
+
+
 def test_collect_writes_the_same_dataset_in_lockstep(tmp_path):
     """A collection in lockstep, in this process or a batch per worker, is the
     collection run alone, byte for byte."""
@@ -99,11 +116,30 @@ def test_collect_writes_the_same_dataset_in_lockstep(tmp_path):
             assert written == (reference / path).read_bytes(), (name, path)
 
 
+def test_evaluate_gives_the_same_trials_in_lockstep(tmp_path):
+    """Trials in lockstep (factr), beside a method run alone (vr), in this process and a
+    batch per worker: the same records as alone."""
+    base = EvalConfig(
+        tasks=("pen_uncap",), methods=("factr", "vr"), trials=3, time_limit=4.0, workers=1
+    )
+    ways = {"alone": (1, 1), "lockstep": (3, 1), "lockstep, two workers": (2, 2)}
+    records = {
+        name: [
+            asdict(r)
+            for r in evaluate(replace(base, out=tmp_path / name, batch=b, workers=w), False)
+        ]
+        for name, (b, w) in ways.items()
+    }
+    assert len(records["alone"]) == 6
+    for name in ways:
+        assert records[name] == records["alone"], name
+
+
 @pytest.mark.parametrize(
     "args",
     [
         EpisodeArgs("peg_insert", "vr", "expert", 0),
-        EpisodeArgs("peg_insert", "ours", "expert", 0),
+        EpisodeArgs("peg_insert", "blend", "expert", 0),
         EpisodeArgs("peg_insert", "factr", "expert", 0, cameras=CameraConfig(("front",))),
         EpisodeArgs("peg_insert", "factr", "expert", 0, intervention=InterventionConfig()),
     ],

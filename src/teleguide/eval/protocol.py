@@ -17,8 +17,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from collections.abc import Mapping
-from contextlib import AbstractContextManager, nullcontext
+from collections.abc import Iterator, Mapping
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
@@ -29,10 +29,11 @@ from teleguide.assist.guidance import GuidanceConfig
 from teleguide.data.recording import EpisodeOutcome, Recording
 from teleguide.data.schema import ENVIRONMENT, PRECURSORS, action_slices, features
 from teleguide.errors import CheckpointError, ConfigError, check_name
-from teleguide.sim.episode import episode_frames
+from teleguide.sim.episode import Episode, episode_frames
+from teleguide.sim.lockstep import LockstepError, episodes_together, lockstep_episodes
 from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
-from teleguide.sim.rollout import load_model, run_episode
+from teleguide.sim.rollout import EpisodeArgs, load_model
 from teleguide.sim.tasks import TASKS, get_task, paper_tasks
 from teleguide.sim.workers import Backend, check_backend, results
 from teleguide.strict_json import dumps
@@ -73,6 +74,10 @@ class EvalConfig:
     # A rerun recording (.rrd) of the trials this run runs (the viz extra); a resumed
     # run records only the trials it had left. None records nothing.
     record: Path | None = None
+    # Trials stepped together in lockstep per worker, each task and method's
+    # (teleguide.sim.lockstep; the same trials, bit for bit), for the methods lockstep
+    # runs (the others run alone). None: lockstep's default.
+    batch: int | None = None
 
     def __post_init__(self) -> None:
         for task in self.tasks:
@@ -93,6 +98,8 @@ class EvalConfig:
                 f"EvalConfig needs trials and workers >= 1 and seed >= 0; got {self.trials}, "
                 f"{self.workers}, {self.seed}"
             )
+        if self.batch is not None and self.batch < 1:
+            raise ConfigError(f"batch must be >= 1 trial; got {self.batch}")
 
     def model_for(self, task: str, method: str) -> Path | None:
         """The checkpoint an assisted method uses on a task (None for the baselines)."""
@@ -209,16 +216,30 @@ def share_at_bound(torque: np.ndarray, bound: float) -> float:
 def run_trial(job: TrialJob) -> tuple[TrialRecord, TrialFrames | None]:
     """Run one trial (in a worker process); with ``job.record``, its frames come back
     with it."""
-    episode = run_episode(
-        job.task,
-        job.method,
-        job.skill,
-        job.seed,
+    return trial_result(job, trial_episode(job).build().run())
+
+
+def run_trials(jobs: tuple[TrialJob, ...]) -> list[tuple[TrialRecord, TrialFrames | None]]:
+    """Trials (in a worker process): one alone, several in lockstep, all at once."""
+    return list(_streamed(jobs))
+
+
+def trial_episode(job: TrialJob) -> EpisodeArgs:
+    """The episode a trial runs."""
+    return EpisodeArgs(
+        task=job.task,
+        method=job.method,
+        skill=job.skill,
+        seed=job.seed,
         model=job.model,
         guidance=job.guidance,
         cue_yield=job.cue_yield,
         time_limit=job.time_limit,
     )
+
+
+def trial_result(job: TrialJob, episode: Episode) -> tuple[TrialRecord, TrialFrames | None]:
+    """A finished trial's record (and, with ``job.record``, its frames)."""
     f = episode.frames
     if "assist.g" in f:
         g = f["assist.g"]
@@ -326,16 +347,7 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
     recording: AbstractContextManager[Recording | None] = (
         nullcontext() if config.record is None else Recording(config.record, f"evaluate-{out.name}")
     )
-    finished = results(
-        run_trial,
-        jobs,
-        config.workers,
-        config.backend,
-        config.ray_address,
-        ordered=False,
-        models=[str(path) for path in models.values() if path is not None],
-        relocate=_relocated,
-    )
+    finished = _trial_results(config, jobs, [str(p) for p in models.values() if p is not None])
     try:
         with finished as trials, open(log, "a") as f, recording as recorder:
             for record, frames in trials:
@@ -355,6 +367,53 @@ def evaluate(config: EvalConfig, progress: bool = True) -> list[TrialRecord]:
 def _relocated(job: TrialJob, copies: Mapping[str, str]) -> TrialJob:
     """``job`` with its checkpoint read from a Ray worker's copy."""
     return job if job.model is None else replace(job, model=copies[job.model])
+
+
+def _relocated_batch(jobs: tuple[TrialJob, ...], copies: Mapping[str, str]) -> tuple:
+    return tuple(_relocated(job, copies) for job in jobs)
+
+
+@contextmanager
+def _trial_results(
+    config: EvalConfig, jobs: list[TrialJob], models: list[str]
+) -> Iterator[Iterator[tuple[TrialRecord, TrialFrames | None]]]:
+    """The jobs' results as they finish: each task and method's trials in lockstep where
+    lockstep runs the method (``config.batch`` at a time: in this process, each written
+    as it finishes, or a batch per job on the workers), the others alone."""
+    groups: dict[tuple[str, str], list[TrialJob]] = {}
+    for job in jobs:
+        groups.setdefault((job.task, job.method), []).append(job)
+    units: list[tuple[TrialJob, ...]] = []
+    for group in groups.values():
+        try:
+            batch = episodes_together(trial_episode(group[0]), config.batch)
+        except LockstepError:  # a method lockstep does not run: alone
+            batch = 1
+        units += [tuple(group[i : i + batch]) for i in range(0, len(group), batch)]
+    if config.workers == 1 and config.backend == "pool":
+        yield (result for unit in units for result in _streamed(unit))
+        return
+    with results(
+        run_trials,
+        units,
+        config.workers,
+        config.backend,
+        config.ray_address,
+        ordered=False,
+        models=models,
+        relocate=_relocated_batch,
+    ) as finished:
+        yield (result for done in finished for result in done)
+
+
+def _streamed(jobs: tuple[TrialJob, ...]) -> Iterator[tuple[TrialRecord, TrialFrames | None]]:
+    """Trials alone (one) or in lockstep in this process, each as it finishes."""
+    if len(jobs) == 1:
+        yield run_trial(jobs[0])
+        return
+    episodes = [trial_episode(job) for job in jobs]
+    for i, episode in lockstep_episodes(episodes, len(jobs)):
+        yield trial_result(jobs[i], episode)
 
 
 def _record(recorder: Recording, record: TrialRecord, frames: TrialFrames) -> None:

@@ -38,7 +38,7 @@ from teleguide.errors import ConfigError, DatasetError, check_name
 from teleguide.sim.cameras import CameraConfig, gl_backend, time_rendering
 from teleguide.sim.episode import Episode, episode_frames, episode_record
 from teleguide.sim.intervention import InterventionConfig
-from teleguide.sim.lockstep import LockstepError, check_lockstep, lockstep_episodes
+from teleguide.sim.lockstep import LockstepError, episodes_together, lockstep_episodes
 from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import EpisodeArgs
@@ -52,8 +52,6 @@ from teleguide.teleop.registry import METHODS, get_method
 from teleguide.teleop.session import SessionConfig
 
 POPULATIONS = (*SKILLS, "mixed")  # one skill, or a population drawn by seed
-# Episodes in lockstep by default (benchmarks/collect_speed.py --batch measures it).
-DEFAULT_BATCH = 8
 
 
 @dataclass(frozen=True)
@@ -93,9 +91,8 @@ class CollectConfig:
     intervene: str | None = None
     takeover_error: float = 0.003  # m, the offset it sees that makes it take over
     # Episodes stepped together in lockstep per worker (teleguide.sim.lockstep; the same
-    # episodes, bit for bit, at less Python per episode). None: DEFAULT_BATCH where
-    # lockstep runs the method (a leader method without assistance, no cameras, no
-    # watcher), else 1.
+    # episodes, bit for bit, at less Python per episode). None: its DEFAULT_BATCH where
+    # lockstep runs the method (a leader method, no cameras, no watcher), else 1.
     batch: int | None = None
 
     @property
@@ -136,14 +133,10 @@ class CollectConfig:
         _ = self.exploration, self.camera_config, self.intervention
         if not (math.isfinite(self.cue_yield) and self.cue_yield >= 0):
             raise ConfigError(f"cue_yield must be finite and >= 0 (1/s); got {self.cue_yield}")
-        if self.batch is not None:
-            if self.batch < 1:
-                raise ConfigError(f"batch must be >= 1 episode; got {self.batch}")
-            if self.batch > 1:
-                try:
-                    check_lockstep(self.episode(0))
-                except LockstepError as error:
-                    raise ConfigError(f"--batch {self.batch}: {error}") from None
+        try:
+            _ = self.episodes_together
+        except LockstepError as error:
+            raise ConfigError(f"--batch {self.batch}: {error}") from None
 
     def episode(self, i: int) -> EpisodeArgs:
         """The arguments of the collection's episode ``i`` (seed ``seed + i``)."""
@@ -162,13 +155,7 @@ class CollectConfig:
     @property
     def episodes_together(self) -> int:
         """Episodes in lockstep per worker: ``batch``, or its default."""
-        if self.batch is not None:
-            return self.batch
-        try:
-            check_lockstep(self.episode(0))
-        except LockstepError:
-            return 1
-        return DEFAULT_BATCH
+        return episodes_together(self.episode(0), self.batch)
 
 
 def _run(args: EpisodeArgs) -> tuple[dict[str, np.ndarray], dict]:

@@ -13,10 +13,11 @@ a reduction or product within one slot's rows, so slot ``b`` computes what a lon
 episode computes, bit for bit (``tests/sim/test_lockstep.py`` compares every column).
 Episodes end independently; a finished slot takes the next episode at the next tick.
 
-Lockstep runs the leader methods without assistance (``passive``, ``gello``, ``factr``),
-with or without exploration torque, and without cameras or a watcher; other episodes
-are refused with :class:`LockstepError` (run them alone, with
-:func:`teleguide.sim.rollout.run_episode`).
+Lockstep runs the leader methods (``passive``, ``gello``, ``factr``, and ``ours`` and its
+ablations, whose guidance keeps its own policy tick and servo filter per slot), with or
+without exploration torque, and without cameras or a watcher; the command-blending
+baseline, the methods without leaders and other episodes are refused with
+:class:`LockstepError` (run them alone, with :func:`teleguide.sim.rollout.run_episode`).
 """
 
 from __future__ import annotations
@@ -43,12 +44,16 @@ from teleguide.sim.rollout import TRIGGER_SQUEEZE, EpisodeArgs, EpisodeRun, squa
 from teleguide.sim.scene import build_follower_scene
 from teleguide.sim.tasks import get_task
 from teleguide.teleop.gravity import GravityCompensation
-from teleguide.teleop.methods import Exploring, Factr, Gello, TeleopMethod
+from teleguide.teleop.methods import Blend, Exploring, Factr, Gello, Guided, TeleopMethod
 from teleguide.teleop.session import Frame, close_window
 
 # The leader laws a batch runs (exactly these classes: a subclass may change the law).
 LOCKSTEP_LAWS = (TeleopMethod, Gello, Factr)
 ARMS = len(SIDES)
+# Episodes in lockstep by default, on this project's 2-core machine: peg_insert ran at
+# 8.6x alone, 11.4x in batches of 4, 13.2x of 8 and 11.4x of 16 (48 episodes; beyond 8 the
+# worlds no longer fit the core's caches). benchmarks/collect_speed.py --batch measures it.
+DEFAULT_BATCH = 8
 
 
 class LockstepError(TeleguideError):
@@ -66,6 +71,7 @@ class _Slot:
     follower: FollowerBuffers
     leader: LeaderBuffers
     gravity: GravityCompensation | None
+    guided: Guided | None
     explore: Exploring | None
     max_ticks: int = 0
     frame_views: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
@@ -148,6 +154,11 @@ class Lockstep:
         method = session.method
         explore = method if isinstance(method, Exploring) else None
         law = explore.base if explore is not None else method
+        guided = law if isinstance(law, Guided) else None
+        if isinstance(law, Blend):
+            raise LockstepError("lockstep does not blend commands; run blend episodes alone")
+        if guided is not None:
+            law = guided.base
         if type(law) not in LOCKSTEP_LAWS:
             names = ", ".join(c.__name__ for c in LOCKSTEP_LAWS)
             raise LockstepError(f"lockstep runs the leader laws {names}; got {type(law).__name__}")
@@ -159,7 +170,7 @@ class Lockstep:
             raise LockstepError("lockstep runs the simulated followers under leaders")
         follower, leader = robot.buffers(), teleop.buffers()
         gravity = law.gravity if isinstance(law, Gello) else None
-        slot = _Slot(index, run, robot, teleop, follower, leader, gravity, explore)
+        slot = _Slot(index, run, robot, teleop, follower, leader, gravity, guided, explore)
         slot.max_ticks = round(run.duration / session.config.servo_dt)
         self._constants(b, run, follower, leader, law)
         self._clear(b)
@@ -388,8 +399,8 @@ class Lockstep:
 
     def _leader_law(self, slots: list[tuple[int, _Slot]]) -> None:
         """The method's torque on the leaders: gravity compensation (each slot's leader
-        model), FACTR's filtered, dead-banded contact torque and the exploration
-        torque, as :mod:`teleguide.teleop.methods` computes them."""
+        model), FACTR's filtered, dead-banded contact torque, the guidance and the
+        exploration torque, as :mod:`teleguide.teleop.methods` computes them."""
         torque = self.torque
         for b, slot in slots:
             if slot.gravity is None:
@@ -412,6 +423,11 @@ class Lockstep:
                 torque -= np.where(touching, config.k_ff * (self.gain * shrunk), 0.0)
                 if config.contact_damping:
                     torque -= np.where(touching, config.contact_damping * self.dq_l, 0.0)
+        for b, slot in slots:  # the guidance, each slot's own filters and bounds
+            if slot.guided is not None:
+                guidance = slot.guided.servo_torque(slot.frame_views["leader"])
+                for i, side in enumerate(SIDES):
+                    torque[b, i] += guidance[side]
         explorers = [(b, slot.explore) for b, slot in slots if slot.explore is not None]
         if explorers:
             noise = self.noise
@@ -520,13 +536,30 @@ def check_lockstep(args: EpisodeArgs) -> None:
     from teleguide.teleop.registry import get_method
 
     spec = get_method(args.method)
-    supported = "the leader methods without assistance (passive, gello, factr)"
-    if spec.leader is None or spec.assist is not None:
+    supported = "the leader methods but command blending (passive, gello, factr, ours, ...)"
+    if spec.leader is None or spec.assist == "blend":
         raise LockstepError(f"lockstep runs {supported}; {args.method!r} is not one")
     if args.cameras.cameras:
         raise LockstepError("lockstep renders no cameras; run episodes with cameras alone")
     if args.intervention is not None:
         raise LockstepError("lockstep runs no watcher; run watched episodes alone")
+
+
+def episodes_together(args: EpisodeArgs, batch: int | None = None) -> int:
+    """How many episodes like ``args`` run in lockstep: ``batch`` (>= 1; above 1 refused,
+    as a :class:`LockstepError`, where lockstep cannot run them), or by default
+    :data:`DEFAULT_BATCH` where it can and 1 where it cannot."""
+    if batch is not None:
+        if batch < 1:
+            raise LockstepError(f"batch must be >= 1 episode; got {batch}")
+        if batch > 1:
+            check_lockstep(args)
+        return batch
+    try:
+        check_lockstep(args)
+    except LockstepError:
+        return 1
+    return DEFAULT_BATCH
 
 
 def lockstep_episodes(jobs: Iterable[EpisodeArgs], batch: int) -> Iterator[tuple[int, Episode]]:

@@ -7,7 +7,7 @@ through the coupling (see :mod:`teleguide.teleop.session`).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -158,7 +158,9 @@ class Guided(TeleopMethod):
         """See :meth:`teleguide.assist.guidance.Guidance.policy_tick`."""
         return self.guidance.policy_tick(t, observation, a_tele)
 
-    def _servo_tick(self, leader) -> dict[str, np.ndarray]:
+    def servo_torque(self, leader: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The guidance torque per leader (Nm) at this servo tick, from the leaders'
+        reading, and the servo clock advanced."""
         for side, _, vel, _, _ in _KEYS:
             self._dq[side] = leader[vel]
         tau = self.guidance.servo_tick(self.t, self._dq)
@@ -168,7 +170,7 @@ class Guided(TeleopMethod):
     def leader_torque(self, leader, follower, out) -> None:
         """The base method's torque plus the guidance torque."""
         self.base.leader_torque(leader, follower, out)
-        tau = self._servo_tick(leader)
+        tau = self.servo_torque(leader)
         for side, _, _, _, effort in _KEYS:
             out[effort] += tau[side]
 
@@ -180,7 +182,7 @@ class Blend(Guided):
     def leader_torque(self, leader, follower, out) -> None:
         """The base method's torque only; the guidance clock and filter still run."""
         self.base.leader_torque(leader, follower, out)
-        self._servo_tick(leader)
+        self.servo_torque(leader)
 
     def adjust_command(self, command) -> None:
         """Blend each arm's velocity command toward the actor's (the intensity decays to
