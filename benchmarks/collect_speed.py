@@ -4,11 +4,12 @@ Reports simulated seconds per wall second for the whole collection (episodes wri
 to a temporary folder, as ``teleguide collect`` does), for each of ``--repeats`` runs of
 the same seeds, and their median. Each repeat runs the seeds alone (batch 1) and then in
 lockstep, ``--batch`` at a time (:mod:`teleguide.sim.lockstep`; the same episodes), and
-prints both factors, their ratio, and where the wall time of each went: the physics
-(both worlds' steps and the contact torque), the simulated operator (its eyes and its
-plans) and the rest (the servo path's Python and NumPy, the policy-rate frames and
-checks, the writing). With ``--memory`` it also measures, in fresh processes, the
-resident memory of a batch against one episode alone, per episode. The last line reads
+prints both factors, their ratio, and where the wall time of each went, in microseconds
+per episode tick: the physics (both worlds' steps and the contact torque), the simulated
+operator (its eyes and its plans), the dataset's writing and the rest (the servo path's
+Python and NumPy, the policy-rate frames and checks). With ``--memory`` it also
+measures, in fresh processes, the resident memory of a batch against one episode alone,
+per episode. The last line reads
 ``real-time factor: <x>`` (the median in lockstep; alone where ``--batch 1``). The goal
 (issue 36): 25x or more in lockstep on ``peg_insert``, and 2x batch 1.
 

@@ -2,7 +2,7 @@
 
 The speed benchmarks time these functions (each call wrapped in two clock reads, about a
 microsecond per episode tick in all) and report the rest of the wall time as the rest:
-the servo path's Python and NumPy, the policy-rate frames and checks, the writing.
+the servo path's Python and NumPy, the policy-rate frames and checks.
 """
 
 from __future__ import annotations
@@ -11,15 +11,18 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
+from teleguide.data.writer import DatasetWriter
 from teleguide.sim.backend import SimPlatform
 from teleguide.sim.hand import Hands
 from teleguide.sim.rollout import EpisodeRun
 
 # The functions timed, under the name of their part: both worlds' steps and the contact
-# torque; the operator's eyes and plans (with the hands' co-contraction and impedance).
+# torque; the operator's eyes and plans (with the hands' co-contraction and impedance);
+# a collection's dataset writer.
 PARTS: dict[str, list[tuple[type, str]]] = {
     "physics": [(SimPlatform, "step")],
     "operator": [(EpisodeRun, "look"), (Hands, "prepare")],
+    "writing": [(DatasetWriter, "add_episode")],
 }
 
 

@@ -30,7 +30,12 @@ from teleguide.data.recording import EpisodeOutcome, Recording
 from teleguide.data.schema import ENVIRONMENT, PRECURSORS, action_slices, features
 from teleguide.errors import CheckpointError, ConfigError, check_name
 from teleguide.sim.episode import Episode, episode_frames
-from teleguide.sim.lockstep import LockstepError, episodes_together, lockstep_episodes
+from teleguide.sim.lockstep import (
+    LockstepError,
+    episodes_together,
+    lockstep_episodes,
+    split_batches,
+)
 from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import EpisodeArgs, load_model
@@ -221,7 +226,7 @@ def run_trial(job: TrialJob) -> tuple[TrialRecord, TrialFrames | None]:
 
 def run_trials(jobs: tuple[TrialJob, ...]) -> list[tuple[TrialRecord, TrialFrames | None]]:
     """Trials (in a worker process): one alone, several in lockstep, all at once."""
-    return list(_streamed(jobs))
+    return list(_streamed(jobs, len(jobs)))
 
 
 def trial_episode(job: TrialJob) -> EpisodeArgs:
@@ -383,16 +388,17 @@ def _trial_results(
     groups: dict[tuple[str, str], list[TrialJob]] = {}
     for job in jobs:
         groups.setdefault((job.task, job.method), []).append(job)
-    units: list[tuple[TrialJob, ...]] = []
+    batches: list[tuple[tuple[TrialJob, ...], int]] = []  # each group, and its batch
     for group in groups.values():
         try:
             batch = episodes_together(trial_episode(group[0]), config.batch)
         except LockstepError:  # a method lockstep does not run: alone
             batch = 1
-        units += [tuple(group[i : i + batch]) for i in range(0, len(group), batch)]
+        batches.append((tuple(group), batch))
     if config.workers == 1 and config.backend == "pool":
-        yield (result for unit in units for result in _streamed(unit))
+        yield (result for group, batch in batches for result in _streamed(group, batch))
         return
+    units = [unit for group, b in batches for unit in split_batches(group, b, config.workers)]
     with results(
         run_trials,
         units,
@@ -406,13 +412,16 @@ def _trial_results(
         yield (result for done in finished for result in done)
 
 
-def _streamed(jobs: tuple[TrialJob, ...]) -> Iterator[tuple[TrialRecord, TrialFrames | None]]:
-    """Trials alone (one) or in lockstep in this process, each as it finishes."""
-    if len(jobs) == 1:
-        yield run_trial(jobs[0])
+def _streamed(
+    jobs: tuple[TrialJob, ...], batch: int
+) -> Iterator[tuple[TrialRecord, TrialFrames | None]]:
+    """Trials in this process, each as it finishes: alone (``batch`` 1), else in lockstep,
+    ``batch`` at a time (a finished slot takes the next trial)."""
+    if batch == 1:
+        yield from (run_trial(job) for job in jobs)
         return
     episodes = [trial_episode(job) for job in jobs]
-    for i, episode in lockstep_episodes(episodes, len(jobs)):
+    for i, episode in lockstep_episodes(episodes, batch):
         yield trial_result(jobs[i], episode)
 
 

@@ -38,7 +38,12 @@ from teleguide.errors import ConfigError, DatasetError, check_name
 from teleguide.sim.cameras import CameraConfig, gl_backend, time_rendering
 from teleguide.sim.episode import Episode, episode_frames, episode_record
 from teleguide.sim.intervention import InterventionConfig
-from teleguide.sim.lockstep import LockstepError, episodes_together, lockstep_episodes
+from teleguide.sim.lockstep import (
+    LockstepError,
+    episodes_together,
+    lockstep_episodes,
+    split_batches,
+)
 from teleguide.sim.operator import SKILLS
 from teleguide.sim.provenance import code_fingerprint, model_fingerprint
 from teleguide.sim.rollout import EpisodeArgs
@@ -218,7 +223,7 @@ def _episodes(
     elif config.workers == 1 and config.backend == "pool":
         yield _in_order(jobs, batch)
     else:
-        batches = [tuple(jobs[i : i + batch]) for i in range(0, len(jobs), batch)]
+        batches = split_batches(jobs, batch, config.workers)
         with results(
             _run_batch,
             batches,

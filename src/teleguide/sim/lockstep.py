@@ -22,8 +22,10 @@ baseline, the methods without leaders and other episodes are refused with
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import math
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 
@@ -54,6 +56,9 @@ ARMS = len(SIDES)
 # 8.6x alone, 11.4x in batches of 4, 13.2x of 8 and 11.4x of 16 (48 episodes; beyond 8 the
 # worlds no longer fit the core's caches). benchmarks/collect_speed.py --batch measures it.
 DEFAULT_BATCH = 8
+
+
+Job = TypeVar("Job")
 
 
 class LockstepError(TeleguideError):
@@ -560,6 +565,23 @@ def episodes_together(args: EpisodeArgs, batch: int | None = None) -> int:
     except LockstepError:
         return 1
     return DEFAULT_BATCH
+
+
+def split_batches(jobs: Sequence[Job], batch: int, workers: int) -> list[tuple[Job, ...]]:
+    """``jobs`` in order, cut into runs of at most ``batch`` for ``workers`` processes: as
+    few runs as the batch allows, but no fewer than the workers (where there are jobs
+    enough), and of sizes within one of each other, so that no worker waits on another's
+    longer batch."""
+    if not jobs:
+        return []
+    runs = max(math.ceil(len(jobs) / batch), min(workers, len(jobs)))
+    size, extra = divmod(len(jobs), runs)
+    out, start = [], 0
+    for k in range(runs):
+        end = start + size + (k < extra)
+        out.append(tuple(jobs[start:end]))
+        start = end
+    return out
 
 
 def lockstep_episodes(jobs: Iterable[EpisodeArgs], batch: int) -> Iterator[tuple[int, Episode]]:
