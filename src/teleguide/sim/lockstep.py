@@ -52,10 +52,12 @@ from teleguide.teleop.session import Frame, close_window
 # The leader laws a batch runs (exactly these classes: a subclass may change the law).
 LOCKSTEP_LAWS = (TeleopMethod, Gello, Factr)
 ARMS = len(SIDES)
-# Episodes in lockstep by default, on this project's 2-core machine: peg_insert ran at
-# 8.6x alone, 11.4x in batches of 4, 13.2x of 8 and 11.4x of 16 (48 episodes; beyond 8 the
-# worlds no longer fit the core's caches). benchmarks/collect_speed.py --batch measures it.
-DEFAULT_BATCH = 8
+# Episodes in lockstep by default. On this project's 2-core machine (docs/results/speed.md,
+# "Episodes in lockstep") peg_insert ran 1.34 times as fast in batches of 4, 1.13-1.23 in
+# batches of 8 and 1.31 in batches of 16; soybean_scoop, whose grains make its worlds the
+# largest, 1.09 times in batches of 4 and 0.84 in batches of 8. Larger batches gain nothing
+# within the machine's noise and crowd the core's caches.
+DEFAULT_BATCH = 4
 
 
 Job = TypeVar("Job")
