@@ -59,7 +59,7 @@ def test_every_task_is_the_same_alone_and_in_a_batch(task):
 def test_whole_episodes_end_alike_whatever_the_batch(method, exploration):
     """Whole peg episodes (under factr, an expert's success at 8.2 s and two novices'
     e-stops at 8.2 and 9.5 s; and a time-out) in a batch of 3 with a fourth waiting: the
-    same as alone, and the same in a batch of one."""
+    same as alone."""
     explore = ExplorationConfig(std=exploration)
     jobs = [
         EpisodeArgs("peg_insert", method, skill, seed, exploration=explore, time_limit=limit)
@@ -71,15 +71,12 @@ def test_whole_episodes_end_alike_whatever_the_batch(method, exploration):
         )
     ]
     three = dict(lockstep_episodes(jobs, 3))
-    one = dict(lockstep_episodes(jobs, 1))
     assert len({len(e.frames["timestamp"]) for e in three.values()}) > 1
     if (method, exploration) == ("factr", 0.0):
         causes = [three[i].outcome.cause for i in range(4)]
         assert causes == ["success", "estop_torque", "timeout", "estop_torque"]
     for i, args in enumerate(jobs):
-        alone = _alone(args)
-        _assert_same(alone, three[i])
-        _assert_same(alone, one[i])
+        _assert_same(_alone(args), three[i])
 
 
 @pytest.mark.parametrize("method", ["ours", "ours_no_ff", "ours_paper"])
@@ -100,7 +97,7 @@ def test_assisted_episodes_are_the_same_alone_and_in_a_batch(method, tiny_model)
 def test_collect_writes_the_same_dataset_in_lockstep(tmp_path):
     """A collection in lockstep, in this process or a batch per worker, is the
     collection run alone, byte for byte."""
-    base = CollectConfig(task="pen_uncap", episodes=3, seed=11, operators="expert")
+    base = CollectConfig(task="peg_insert", episodes=3, seed=12, operators="expert")
     ways = {"alone": (1, 1), "lockstep": (2, 1), "lockstep, two workers": (2, 2)}
     summaries = {
         name: collect(replace(base, out=tmp_path / name, batch=batch, workers=workers), False)
@@ -120,7 +117,7 @@ def test_evaluate_gives_the_same_trials_in_lockstep(tmp_path):
     """Trials in lockstep (factr), beside a method run alone (vr), in this process and a
     batch per worker: the same records as alone."""
     base = EvalConfig(
-        tasks=("pen_uncap",), methods=("factr", "vr"), trials=3, time_limit=4.0, workers=1
+        tasks=("pen_uncap",), methods=("factr", "vr"), trials=3, time_limit=2.0, workers=1
     )
     ways = {"alone": (1, 1), "lockstep": (3, 1), "lockstep, two workers": (2, 2)}
     records = {

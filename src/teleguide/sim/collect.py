@@ -169,7 +169,10 @@ def _run(args: EpisodeArgs) -> tuple[dict[str, np.ndarray], dict]:
 
 
 def _run_batch(batch: tuple[EpisodeArgs, ...]) -> list[tuple[dict[str, np.ndarray], dict]]:
-    """Episodes in lockstep (all at once), in the order given."""
+    """Episodes (in a worker process): one alone, several in lockstep, all at once; in
+    the order given."""
+    if len(batch) == 1:
+        return [_run(batch[0])]
     done = dict(lockstep_episodes(batch, len(batch)))
     return [_written(batch[i], done[i]) for i in range(len(batch))]
 
@@ -208,32 +211,19 @@ def _episodes(
     """The jobs' frames and records, in the jobs' order: alone, or in lockstep (in this
     process, or a batch per job on the workers)."""
     batch = config.episodes_together
-    models = [] if config.model is None else [str(config.model)]
-    if batch == 1:
-        with results(
-            _run,
-            jobs,
-            config.workers,
-            config.backend,
-            config.ray_address,
-            models=models,
-            relocate=_relocated,
-        ) as done:
-            yield done
-    elif config.workers == 1 and config.backend == "pool":
+    if batch > 1 and config.workers == 1 and config.backend == "pool":
         yield _in_order(jobs, batch)
-    else:
-        batches = split_batches(jobs, batch, config.workers)
-        with results(
-            _run_batch,
-            batches,
-            config.workers,
-            config.backend,
-            config.ray_address,
-            models=models,
-            relocate=_relocated_batch,
-        ) as done:
-            yield (episode for finished in done for episode in finished)
+        return
+    with results(
+        _run_batch,
+        split_batches(jobs, batch, config.workers),
+        config.workers,
+        config.backend,
+        config.ray_address,
+        models=[] if config.model is None else [str(config.model)],
+        relocate=_relocated_batch,
+    ) as done:
+        yield (episode for finished in done for episode in finished)
 
 
 def _video_features(task: Task, cameras: CameraConfig, fps: int, show: bool) -> dict[str, dict]:

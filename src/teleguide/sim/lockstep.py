@@ -115,7 +115,7 @@ class Lockstep:
         # The monitor's torque estimate, its gain and each slot's peak share of a limit.
         self.estimate, self.ratio = np.zeros(shape), np.zeros(shape)
         self.estimate_gain, self.peak = zeros(1, 1), zeros()  # (B, 1, 1), (B,)
-        self.joint_limit = np.ones(N_JOINTS)
+        self.joint_limit = np.ones((batch, 1, N_JOINTS))  # Nm, each slot's monitor's
         # The session: the follower command law and its commanded position.
         self.gain, self.offset = np.ones(shape), np.zeros(shape)
         self.lower, self.upper = np.zeros(shape), np.zeros(shape)
@@ -132,6 +132,7 @@ class Lockstep:
         self.filtered, self.shrunk = np.zeros(shape), np.zeros(shape)
         self.factr: Factr | None = None
         self.explore_torque, self.noise = np.zeros(shape), np.zeros(shape)
+        self.explore_bound = zeros(1, 1)  # Nm, each slot's clip (0 without exploration)
         # The commands after their bounds.
         self.sent, self.rendered = np.zeros(shape), np.zeros(shape)
         self.vmin, self.vmax = np.zeros(shape), np.zeros(shape)
@@ -209,7 +210,11 @@ class Lockstep:
         self.vmin[b], self.vmax[b] = follower.vmin, follower.vmax
         self.travel[b] = leader.travel
         self.tau_min[b], self.tau_max[b] = leader.tau_min, leader.tau_max
-        self.joint_limit = run.monitor.joint_limit
+        self.joint_limit[b] = run.monitor.joint_limit
+        explore = session.method if isinstance(session.method, Exploring) else None
+        self.explore_bound[b] = explore.bound if explore is not None else 0.0
+        if isinstance(law, Factr) and self.factr is not None and law.config != self.factr.config:
+            raise LockstepError("one force-feedback setting per batch")
         self.factr = law if isinstance(law, Factr) else None
         impedance = run.hands.impedance
         assert impedance is not None  # hands on leaders have one
@@ -443,7 +448,7 @@ class Lockstep:
                 noise[b] *= explore.gain
                 explore.torque *= 1.0 - explore.alpha
                 explore.torque += noise[b]
-            bound = explorers[0][1].bound
+            bound = self.explore_bound
             np.maximum(self.explore_torque, -bound, out=self.explore_torque)
             np.minimum(self.explore_torque, bound, out=self.explore_torque)
             torque += self.explore_torque
