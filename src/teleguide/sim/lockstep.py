@@ -35,19 +35,25 @@ from teleguide.sim.backend import (
     MAX_HAND_TORQUE,
     FollowerBuffers,
     LeaderBuffers,
-    PlatformConfig,
     SimFollowerPair,
     SimLeaderPair,
     SimPlatform,
 )
 from teleguide.sim.episode import Episode
 from teleguide.sim.hand import HandRows
-from teleguide.sim.rollout import TRIGGER_SQUEEZE, EpisodeArgs, EpisodeRun, squared_norms
-from teleguide.sim.scene import build_follower_scene
+from teleguide.sim.rollout import (
+    TRIGGER_SQUEEZE,
+    EpisodeArgs,
+    EpisodeRun,
+    build_platform,
+    platform_key,
+    squared_norms,
+)
 from teleguide.sim.tasks import get_task
 from teleguide.teleop.gravity import GravityCompensation
-from teleguide.teleop.methods import Blend, Exploring, Factr, Gello, Guided, TeleopMethod
-from teleguide.teleop.session import Frame, close_window
+from teleguide.teleop.methods import Exploring, Factr, Gello, Guided, TeleopMethod
+from teleguide.teleop.registry import get_method
+from teleguide.teleop.session import Frame, close_window, record_frame
 
 # The leader laws a batch runs (exactly these classes: a subclass may change the law).
 LOCKSTEP_LAWS = (TeleopMethod, Gello, Factr)
@@ -145,13 +151,10 @@ class Lockstep:
 
     def _platform(self, b: int, args: EpisodeArgs) -> SimPlatform:
         """Slot ``b``'s compiled worlds for the task of ``args`` (compiled once per slot)."""
-        key = f"{args.task}:{hash(args.scene)}"
+        key = platform_key(args.task, args.scene)
         platforms = self._platforms[b]
         if key not in platforms:
-            task = get_task(args.task, args.scene)
-            follower = build_follower_scene(args.scene, add_objects=task.add_objects)
-            config = PlatformConfig(scene=args.scene)
-            platforms[key] = SimPlatform(config, follower_scene=follower)
+            platforms[key] = build_platform(get_task(args.task, args.scene), args.scene)
         return platforms[key]
 
     def seat(self, b: int, index: int, args: EpisodeArgs) -> None:
@@ -162,9 +165,7 @@ class Lockstep:
         method = session.method
         explore = method if isinstance(method, Exploring) else None
         law = explore.base if explore is not None else method
-        guided = law if isinstance(law, Guided) else None
-        if isinstance(law, Blend):
-            raise LockstepError("lockstep does not blend commands; run blend episodes alone")
+        guided = law if isinstance(law, Guided) else None  # not Blend: check_lockstep
         if guided is not None:
             law = guided.base
         if type(law) not in LOCKSTEP_LAWS:
@@ -470,15 +471,16 @@ class Lockstep:
                 continue
             self._close_period(b, slot)
             views = slot.frame_views
-            frame = Frame(
-                t=float(t[b]),
-                leader=_copy(views["leader"]),
-                follower=_copy(views["follower"]),
-                command=_copy(views["command"]),
-                leader_torque=_copy(views["torque"]),
-                precursors=close_window(
-                    self.window_peak[b], self.window_squares[b], int(self.window_ticks[b])
-                ),
+            precursors = close_window(
+                self.window_peak[b], self.window_squares[b], int(self.window_ticks[b])
+            )
+            frame = record_frame(
+                float(t[b]),
+                views["leader"],
+                views["follower"],
+                views["command"],
+                views["torque"],
+                precursors,
             )
             self.window_ticks[b] = 0
             slot.run.session.frames.append(frame)
@@ -539,14 +541,8 @@ def _rejected(asked: np.ndarray, slots: list[tuple[int, _Slot]]) -> list[tuple[_
     return [(slot, int(counts[b])) for b, slot in slots if counts[b]]
 
 
-def _copy(d: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    return {k: np.array(v, copy=True) for k, v in d.items()}
-
-
 def check_lockstep(args: EpisodeArgs) -> None:
     """Refuse an episode lockstep cannot run, naming what it runs."""
-    from teleguide.teleop.registry import get_method
-
     spec = get_method(args.method)
     supported = "the leader methods but command blending (passive, gello, factr, ours, ...)"
     if spec.leader is None or spec.assist == "blend":

@@ -67,12 +67,22 @@ _PLATFORMS: dict[str, SimPlatform] = {}  # compiled worlds, reused across episod
 _RENDERERS: dict[tuple[int, CameraConfig], CameraRenderer] = {}  # one GL context each
 
 
+def platform_key(task: str, scene: SceneConfig) -> str:
+    """What a compiled platform is reused by: its task and scene."""
+    return f"{task}:{hash(scene)}"
+
+
+def build_platform(task: Task, scene: SceneConfig) -> SimPlatform:
+    """Both worlds of ``task`` in ``scene``, compiled."""
+    follower = build_follower_scene(scene, add_objects=task.add_objects)
+    return SimPlatform(PlatformConfig(scene=scene), follower_scene=follower)
+
+
 def _platform(task: Task, scene: SceneConfig) -> SimPlatform:
     """One compiled platform per task, scene and process, reset for every episode."""
-    key = f"{task.name}:{hash(scene)}"
+    key = platform_key(task.name, scene)
     if key not in _PLATFORMS:
-        follower = build_follower_scene(scene, add_objects=task.add_objects)
-        _PLATFORMS[key] = SimPlatform(PlatformConfig(scene=scene), follower_scene=follower)
+        _PLATFORMS[key] = build_platform(task, scene)
     return _PLATFORMS[key]
 
 

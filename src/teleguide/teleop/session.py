@@ -79,6 +79,26 @@ def _copy(d: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {k: np.array(v, copy=True) for k, v in d.items()}
 
 
+def record_frame(
+    t: float,
+    leader: Mapping[str, np.ndarray],
+    follower: Mapping[str, np.ndarray],
+    command: Mapping[str, np.ndarray],
+    leader_torque: Mapping[str, np.ndarray],
+    precursors: dict[str, np.ndarray],
+) -> Frame:
+    """The frame of a policy tick, its readings and commands copied (the loop reuses
+    its buffers)."""
+    return Frame(
+        t=t,
+        leader=_copy(leader),
+        follower=_copy(follower),
+        command=_copy(command),
+        leader_torque=_copy(leader_torque),
+        precursors=precursors,
+    )
+
+
 # (side, position key, velocity key, gripper key), formatted once, not every tick.
 _KEYS = tuple((s, f"{s}_joint.pos", f"{s}_joint.vel", f"{s}_gripper.pos") for s in SIDES)
 _TORQUE_KEYS = tuple(f"{s}_joint.tau_ext" for s in SIDES)
@@ -183,14 +203,8 @@ class Session:
         frame = None
         if self.ticks % self._servo_per_policy == 0:
             self._close_period()
-            frame = Frame(
-                t=self.t,
-                leader=_copy(leader),
-                follower=_copy(follower),
-                command=_copy(command),
-                leader_torque=_copy(self._torque),
-                precursors=self._close_window() if self._windowed else {},
-            )
+            precursors = self._close_window() if self._windowed else {}
+            frame = record_frame(self.t, leader, follower, command, self._torque, precursors)
             self.frames.append(frame)
         self._period_sum += self._velocity
         self._period_ticks += 1
